@@ -50,10 +50,12 @@ def _register_import_official(subparsers: Any) -> None:
 
 
 def _register_training(subparsers: Any) -> None:
+    from flowdrive_planner.training.ablation_command import register_ablation
     from flowdrive_planner.training.commands import register_cluster, register_train
 
     register_train(subparsers)
     register_cluster(subparsers)
+    register_ablation(subparsers)
 
 
 def _register_synthetic(subparsers: Any) -> None:

@@ -1,0 +1,115 @@
+"""The balancing ablation: per-strategy configurations, resumable stages and the Markdown report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, List, Sequence
+
+import pytest
+import torch
+
+from flowdrive_planner.cli import main
+from flowdrive_planner.simulation import suite as suite_module
+from flowdrive_planner.simulation.score import METRIC_NAMES, ScenarioScore
+from flowdrive_planner.simulation.suite import SuiteCase
+from flowdrive_planner.training.ablation import AblationPlan, Evaluation, evaluate, render_report, train_strategy
+from flowdrive_planner.training.config import load_training_config
+
+TINY = ["loop.max_steps=2", "loop.batch_size=4", "loop.progress=false", "data.num_workers=0", "data.num_clusters=3",
+        "model.hidden_dim=32", "model.num_heads=2", "loop.num_threads=1", "loop.checkpoint_every=1"]  # fmt: skip
+# Fake closed-loop scores per (planner, strategy): the report must show exactly these means.
+FAKE = {("constant_velocity", None): 0.25, ("flowdrive", "none"): 0.5, ("flowdrive", "cluster"): 0.75}
+
+
+def _plan(root: Path, data: str = "", **kwargs: Any) -> AblationPlan:
+    config = load_training_config("config/training/small_cpu.yaml", [f"data.path={data}", *TINY])
+    return AblationPlan(root=root, config=config, **kwargs)
+
+
+def test_strategies_share_everything_but_the_balance_and_the_folder(tmp_path: Path) -> None:
+    plan = _plan(tmp_path)
+    configs = {s: plan.strategy_config(s) for s in plan.strategies}
+    assert {c.data.balance for c in configs.values()} == {"none", "scenario", "cluster"}
+    assert configs["none"].loop.output_dir == str(tmp_path / "none")
+    stripped = [c.to_dict() for c in configs.values()]
+    for item in stripped:
+        item["data"].pop("balance"), item["loop"].pop("output_dir")
+    assert stripped[0] == stripped[1] == stripped[2]
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [("strategies", ("clusters",), "strategies"),
+                                                         ("modes", ("pdm",), "modes"), ("reactive", (), "reactive"),
+                                                         ("per_type", 0, "per_type")])  # fmt: skip
+def test_bad_plans_are_rejected_naming_the_field(tmp_path: Path, field: str, value: Any, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _plan(tmp_path, **{field: value})
+
+
+def test_training_writes_a_model_once_and_a_second_call_reuses_it(exported_dataset: Path, tmp_path: Path) -> None:
+    plan = _plan(tmp_path, str(exported_dataset), strategies=("scenario",))
+    threads = torch.get_num_threads()
+    try:
+        model = train_strategy(plan, "scenario")
+    finally:
+        torch.set_num_threads(threads)
+    assert model == tmp_path / "scenario" / "model.pt" and model.is_file()
+    saved = json.loads((tmp_path / "scenario" / "config.json").read_text())
+    assert saved["data"]["balance"] == "scenario" and saved["loop"]["max_steps"] == 2
+    stamp = model.stat().st_mtime_ns
+    assert train_strategy(plan, "scenario") == model and model.stat().st_mtime_ns == stamp
+
+
+def _fake_run_suite(calls: List[str]):  # type: ignore[no-untyped-def]
+    def run(cases: Sequence[SuiteCase], planner: str, reactive: bool = False, workers: int = 1, progress: bool = True,
+            options: Any = None) -> List[ScenarioScore]:  # fmt: skip
+        checkpoint = (options or {}).get("checkpoint")
+        strategy = None if checkpoint is None else Path(checkpoint).parent.name
+        calls.append(f"{planner}:{strategy}:{reactive}")
+        value = FAKE[(planner, strategy)]
+        return [ScenarioScore(f"t{c.seed}", c.scenario_type, planner, reactive, dict.fromkeys(METRIC_NAMES, 1.0),
+                              value) for c in cases]  # fmt: skip
+
+    return run
+
+
+def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    calls: List[str] = []
+    monkeypatch.setattr(suite_module, "run_suite", _fake_run_suite(calls))
+    plan = _plan(tmp_path, strategies=("none", "cluster"), modes=("flowdrive",), reactive=(False,), per_type=1)
+    for strategy in plan.strategies:
+        (tmp_path / strategy).mkdir()
+        (tmp_path / strategy / "model.pt").write_bytes(b"")
+    items = [Evaluation("constant_velocity", None, False), Evaluation("flowdrive", "none", False),
+             Evaluation("flowdrive", "cluster", False)]  # fmt: skip
+    paths = [evaluate(plan, item, progress=False) for item in items]
+    assert [p.name for p in paths] == ["baseline-constant_velocity-nr.json", "none-flowdrive-nr.json",
+                                       "cluster-flowdrive-nr.json"]  # fmt: skip
+    evaluate(plan, items[1], progress=False)  # exists: not run again
+    assert calls == ["constant_velocity:None:False", "flowdrive:none:False", "flowdrive:cluster:False"]
+    stored = json.loads(paths[2].read_text())
+    assert stored["meta"]["scenarios"] == 15 and stored["types"]["all"]["score"] == pytest.approx(0.75)
+    report = render_report(plan, ["flowdrive ablation --root R"])
+    assert "| constant velocity | 0.250 |" in report
+    assert "| FlowDrive⁻ (no balancing) | 0.500 |" in report and "| cluster-based | 0.750 |" in report
+    assert "| changing_lane | 0.250 | 0.500 | 0.750 |" in report
+    assert "flowdrive ablation --root R" in report and "first 1 of each type" in report
+
+
+def test_evaluating_an_untrained_strategy_names_the_missing_model(tmp_path: Path) -> None:
+    plan = _plan(tmp_path, strategies=("none",))
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / "none" / "model.pt")):
+        evaluate(plan, Evaluation("flowdrive", "none", False), progress=False)
+
+
+def test_report_without_evaluations_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="no evaluations"):
+        render_report(_plan(tmp_path), [])
+
+
+def test_cli_rejects_training_without_data(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["ablation", "--root", str(tmp_path), "--stage", "train"]) == 1
+    assert "no training data" in capsys.readouterr().err
+    assert main(["ablation", "--root", str(tmp_path), "--stage", "report", "--agents", "x"]) == 1
+    assert "--agents" in capsys.readouterr().err
