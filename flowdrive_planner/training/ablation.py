@@ -90,10 +90,12 @@ class Evaluation:
     reactive: bool
 
 
-def evaluation_name(item: Evaluation) -> str:
-    """File stem of an evaluation, e.g. ``cluster-flowdrive_star-nr``."""
+def evaluation_name(item: Evaluation, per_type: Optional[int] = None) -> str:
+    """File stem of an evaluation, e.g. ``cluster-flowdrive_star-nr`` (whole suite) or
+    ``cluster-flowdrive_star-nr-first2`` (the first 2 scenarios of each type)."""
     agents = "r" if item.reactive else "nr"
-    return f"{item.strategy or 'baseline'}-{item.planner}-{agents}"
+    subset = "" if per_type is None else f"-first{per_type}"
+    return f"{item.strategy or 'baseline'}-{item.planner}-{agents}{subset}"
 
 
 def train_strategy(plan: AblationPlan, strategy: str) -> Path:
@@ -127,7 +129,7 @@ def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Pat
     """Run one evaluation on the suite (skipped when its JSON exists); returns the JSON path."""
     from flowdrive_planner.simulation.suite import load_suite, run_suite, write_results
 
-    path = Path(plan.root) / "eval" / f"{evaluation_name(item)}.json"
+    path = Path(plan.root) / "eval" / f"{evaluation_name(item, plan.per_type)}.json"
     if path.is_file():
         LOGGER.info("ablation: %s exists, skipped", path)
         return path
@@ -159,13 +161,14 @@ def _cell(results: Mapping[str, Mapping[str, Any]], name: str, row: str) -> str:
     return f"{entry['types'][row]['score']:.3f}"
 
 
-def render_report(plan: AblationPlan, commands: Sequence[str]) -> str:
+def render_report(plan: AblationPlan, commands: Sequence[str], title: str = "Balancing ablation") -> str:
     """Markdown: the mean scores of every evaluation found under ``plan.root/eval``, then one per-type table per
     (mode, reactivity) with the baseline beside each strategy, then the reproduction ``commands``."""
-    results = _load(plan.root)
+    wanted = {evaluation_name(item, plan.per_type) for item in evaluations(plan)}
+    results = {name: entry for name, entry in _load(plan.root).items() if name in wanted}
     if not results:
-        raise FileNotFoundError(f"ablation report: no evaluations under {Path(plan.root) / 'eval'}")
-    lines = ["## Balancing ablation (synthetic-val)", ""]
+        raise FileNotFoundError(f"ablation report: no evaluations of this plan under {Path(plan.root) / 'eval'}")
+    lines = [f"## {title}", ""]
     first = next(iter(results.values()))["meta"]
     subset = "" if first.get("per_type") is None else f" (the first {first['per_type']} of each type)"
     lines.append(f"Suite `{first['suite']}`, {first['scenarios']} scenarios per evaluation{subset}; mean nuPlan "
@@ -178,23 +181,23 @@ def render_report(plan: AblationPlan, commands: Sequence[str]) -> str:
                          f"({plan.config.loop.max_steps} steps of {plan.config.loop.batch_size} samples).")  # fmt: skip
     lines += ["", "| model | " + " | ".join(_column(m, r) for m in plan.modes for r in plan.reactive) + " |"]
     lines.append("|---" * (1 + len(plan.modes) * len(plan.reactive)) + "|")
-    base = [_cell(results, evaluation_name(Evaluation(BASELINE, None, r)), "all") for r in plan.reactive]
+    base = [_cell(results, evaluation_name(Evaluation(BASELINE, None, r), plan.per_type), "all") for r in plan.reactive]
     lines.append("| constant velocity | " + " | ".join(base * len(plan.modes)) + " |")
     for strategy in plan.strategies:
-        cells = [_cell(results, evaluation_name(Evaluation(m, strategy, r)), "all") for m in plan.modes
+        cells = [_cell(results, evaluation_name(Evaluation(m, strategy, r), plan.per_type), "all") for m in plan.modes
                  for r in plan.reactive]  # fmt: skip
         lines.append(f"| {STRATEGY_LABELS[strategy]} | " + " | ".join(cells) + " |")
     for mode in plan.modes:
         for reactive in plan.reactive:
             lines += ["", f"### {_column(mode, reactive)}, per scenario type", ""]
-            names = [evaluation_name(Evaluation(BASELINE, None, reactive))]
-            names += [evaluation_name(Evaluation(mode, s, reactive)) for s in plan.strategies]
+            names = [evaluation_name(Evaluation(BASELINE, None, reactive), plan.per_type)]
+            names += [evaluation_name(Evaluation(mode, s, reactive), plan.per_type) for s in plan.strategies]
             heads = ["constant velocity"] + [STRATEGY_LABELS[s] for s in plan.strategies]
             lines += ["| type | " + " | ".join(heads) + " |", "|---" * (1 + len(heads)) + "|"]
             rows = sorted({t for n in names if n in results for t in results[n]["types"] if t != "all"})
             for row in [*rows, "all"]:
                 lines.append(f"| {row} | " + " | ".join(_cell(results, n, row) for n in names) + " |")
-    lines += ["", "Reproduce:", "", "```", *commands, "```", ""]
+    lines += ["", "Reproduce:", "", "```bash", *commands, "```", ""]
     return "\n".join(lines)
 
 

@@ -56,7 +56,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"evaluated -> {evaluate(plan, item, progress=not args.no_progress)}")
     if args.stage in ("report", "all"):
         command = args.command_line or "flowdrive " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        text = render_report(plan, [command])
+        text = render_report(plan, [command], args.title)
         if args.report is None:
             print(text)
         else:
@@ -89,6 +89,7 @@ def register_ablation(subparsers: Any) -> None:
     parser.add_argument("--no-baseline", action="store_true", help="skip the constant-velocity evaluations")
     parser.add_argument("--report", type=Path, default=None, help="write the Markdown report here (default stdout)")
     parser.add_argument("--command-line", default=None, help="reproduction command printed in the report")
+    parser.add_argument("--title", default="Balancing ablation", help="heading of the report")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="training configuration overrides")
     parser.set_defaults(func=_run)

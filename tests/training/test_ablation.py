@@ -84,8 +84,8 @@ def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path,
     items = [Evaluation("constant_velocity", None, False), Evaluation("flowdrive", "none", False),
              Evaluation("flowdrive", "cluster", False)]  # fmt: skip
     paths = [evaluate(plan, item, progress=False) for item in items]
-    assert [p.name for p in paths] == ["baseline-constant_velocity-nr.json", "none-flowdrive-nr.json",
-                                       "cluster-flowdrive-nr.json"]  # fmt: skip
+    assert [p.name for p in paths] == ["baseline-constant_velocity-nr-first1.json", "none-flowdrive-nr-first1.json",
+                                       "cluster-flowdrive-nr-first1.json"]  # fmt: skip
     evaluate(plan, items[1], progress=False)  # exists: not run again
     assert calls == ["constant_velocity:None:False", "flowdrive:none:False", "flowdrive:cluster:False"]
     stored = json.loads(paths[2].read_text())
@@ -95,6 +95,9 @@ def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path,
     assert "| FlowDrive⁻ (no balancing) | 0.500 |" in report and "| cluster-based | 0.750 |" in report
     assert "| changing_lane | 0.250 | 0.500 | 0.750 |" in report
     assert "flowdrive ablation --root R" in report and "first 1 of each type" in report
+    whole_suite = _plan(tmp_path, strategies=("none", "cluster"), modes=("flowdrive",), reactive=(False,))
+    with pytest.raises(FileNotFoundError, match="no evaluations"):
+        render_report(whole_suite, [])  # the subset's files are not the whole suite's
 
 
 def test_evaluating_an_untrained_strategy_names_the_missing_model(tmp_path: Path) -> None:
