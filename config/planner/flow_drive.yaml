@@ -9,8 +9,8 @@ defaults:
 flow_drive:
   _target_: flowdrive_planner.nuplan.planner.FlowDrivePlanner
   _convert_: all
-  checkpoint_path: null           # path to a FlowDrive checkpoint (required; checked in initialize())
-  checkpoint_format: flowdrive    # flowdrive (save_checkpoint / flowdrive train) | official (released .pth)
+  checkpoint_path: null           # FlowDrive checkpoint (checked in initialize()); null: the embedded model
+  checkpoint_format: flowdrive    # flowdrive (flowdrive train) | official (released .pth) | lightning (run_training)
   mode: flowdrive                 # flowdrive (one sample) | flowdrive_star (K guided candidates + scoring)
   device: cpu                     # cpu | cuda | cuda:N | auto
   num_threads: null               # torch CPU threads per worker process (null: torch's default)

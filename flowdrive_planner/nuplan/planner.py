@@ -38,6 +38,7 @@ from nuplan.planning.simulation.trajectory.interpolated_trajectory import Interp
 from flowdrive_planner.features import FeatureConfig, build_features
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, import_official_checkpoint, load_checkpoint
 from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
+from flowdrive_planner.nuplan.lightning_checkpoint import read_lightning_checkpoint
 from flowdrive_planner.nuplan.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.fallback import brake_along_path
@@ -46,7 +47,7 @@ __all__ = ["FlowDrivePlanner", "FlowDrivePlannerReport", "clear_network_cache", 
 
 LOG = logging.getLogger(__name__)
 
-CHECKPOINT_FORMATS = ("flowdrive", "official")
+CHECKPOINT_FORMATS = ("flowdrive", "official", "lightning")
 
 # Networks loaded in this process, keyed by (source, format, device, file modification time); read-only use.
 _NETWORKS: Dict[Tuple[str, str, str, float], Any] = {}
@@ -62,18 +63,24 @@ def load_network(
 ) -> Any:
     """The network of ``checkpoint_path`` on ``device`` (cached per process), in eval mode.
 
-    With ``checkpoint_path`` None and ``random_weights_seed`` set, a default-size network with random weights drawn
-    from that seed (smoke tests without a trained model).
+    With ``checkpoint_path`` None: the network shipped in the package (:mod:`flowdrive_planner.weights`, trained on
+    the embedded world only), or with ``random_weights_seed`` set, a default-size network with random weights drawn
+    from that seed (smoke tests).
 
     Raises:
-        ValueError: no checkpoint path and no random-weights seed.
+        ValueError: no checkpoint path with a format other than ``flowdrive``.
         FileNotFoundError: the path does not name a file (the message names it).
         CheckpointError: the file is not a checkpoint of ``checkpoint_format``.
     """
+    if checkpoint_path is None and random_weights_seed is None:
+        if checkpoint_format != "flowdrive":
+            raise ValueError(f"FlowDrivePlanner: checkpoint_path is null but checkpoint_format is "
+                             f"{checkpoint_format!r}; give the checkpoint's path")  # fmt: skip
+        from flowdrive_planner.weights import embedded_checkpoint
+
+        checkpoint_path = str(embedded_checkpoint())
+        LOG.info("FlowDrivePlanner: no checkpoint_path; using the embedded model %s", checkpoint_path)
     if checkpoint_path is None:
-        if random_weights_seed is None:
-            raise ValueError("FlowDrivePlanner: checkpoint_path is null; give a checkpoint (or random_weights: true "
-                             "for a smoke test with an untrained network)")  # fmt: skip
         key = (f"<random:{random_weights_seed}>", "random", str(device), 0.0)
         if key not in _NETWORKS:
             with torch.random.fork_rng(devices=[]):
@@ -88,6 +95,8 @@ def load_network(
     if key not in _NETWORKS:
         if checkpoint_format == "flowdrive":
             net = load_checkpoint(path, map_location=device)
+        elif checkpoint_format == "lightning":  # run_training model=flow_drive_model (EMA weights when stored)
+            net = read_lightning_checkpoint(path, map_location=device)
         else:
             net = import_official_checkpoint(path)
         _NETWORKS[key] = net.to(device).eval()
@@ -124,10 +133,10 @@ class FlowDrivePlanner(AbstractPlanner):
     PDM-style) for nuPlan simulation and submission.
 
     Args:
-        checkpoint_path: a FlowDrive checkpoint (``checkpoint_format: flowdrive``, ``save_checkpoint``) or an
-            official ``.pth`` (``official``); ``~`` and environment variables are expanded. Checked in
-            :meth:`initialize`.
-        checkpoint_format: ``flowdrive`` or ``official``.
+        checkpoint_path: a FlowDrive checkpoint (``checkpoint_format: flowdrive``, ``save_checkpoint``), an
+            official ``.pth`` (``official``) or a ``run_training`` ``.ckpt`` of ``model=flow_drive_model``
+            (``lightning``); ``~`` and environment variables are expanded. Checked in :meth:`initialize`.
+        checkpoint_format: ``flowdrive``, ``official`` or ``lightning``.
         mode: ``flowdrive`` or ``flowdrive_star`` (overrides ``core.mode``).
         device: ``cpu``, ``cuda``, ``cuda:N`` or ``auto``.
         num_threads: torch CPU threads for this process (None: leave torch's setting).

@@ -1,5 +1,6 @@
 """FlowDrive (``FlowDriveCore``) behind the simulator's planner interface, for ``--planner flowdrive`` and
-``--planner flowdrive_star`` (options: ``checkpoint``, ``checkpoint_format`` = flowdrive | official, ``seed``)."""
+``--planner flowdrive_star`` (options: ``checkpoint``, ``checkpoint_format`` = flowdrive | official, ``seed``).
+Without a checkpoint the network shipped in the package is used (:mod:`flowdrive_planner.weights`)."""
 
 from __future__ import annotations
 
@@ -55,6 +56,10 @@ def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDrivePlanner
     """A FlowDrive planner in ``mode`` ("flowdrive" | "flowdrive_star") from ``options["checkpoint"]``."""
     checkpoint = options.get("checkpoint")
     if not checkpoint:
-        raise ValueError(f"planner {mode}: expected a checkpoint (--checkpoint PATH), got none")
+        if options.get("checkpoint_format", "flowdrive") != "flowdrive":
+            raise ValueError(f"planner {mode}: --checkpoint-format {options['checkpoint_format']} needs --checkpoint")
+        from flowdrive_planner.weights import embedded_checkpoint
+
+        checkpoint = str(embedded_checkpoint())
     core = _core(str(checkpoint), str(options.get("checkpoint_format", "flowdrive")), mode)
     return FlowDrivePlanner(core, int(options.get("seed", 0)), mode)

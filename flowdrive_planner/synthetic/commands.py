@@ -71,7 +71,9 @@ def run_generate(args: argparse.Namespace) -> int:
 
 
 def _planner_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", default=None, help="network checkpoint (flowdrive / flowdrive_star)")
+    parser.add_argument(
+        "--checkpoint", default=None, help="network checkpoint (flowdrive / flowdrive_star; default: the shipped model)"
+    )
     parser.add_argument(
         "--checkpoint-format", default="flowdrive", choices=["flowdrive", "official"], help="checkpoint format"
     )
@@ -96,7 +98,7 @@ def add_simulate_parser(subparsers: Any) -> None:
     parser.add_argument(
         "--planner",
         default="expert",
-        help="expert | idm | constant_velocity | flowdrive | flowdrive_star (--checkpoint) | module:factory",
+        help="expert | idm | constant_velocity | flowdrive | flowdrive_star | module:factory",
     )
     parser.add_argument("--suite", default="synthetic-val", help="suite name (config/suite/*.yaml)")
     parser.add_argument("--per-type", type=int, default=None, help="only the first N scenarios of each type")

@@ -53,8 +53,21 @@ def test_a_missing_checkpoint_fails_in_initialize_naming_the_path() -> None:
     planner = FlowDrivePlanner(checkpoint_path="/nowhere/flowdrive_missing.pt")
     with pytest.raises(FileNotFoundError, match=re.escape("/nowhere/flowdrive_missing.pt")):
         planner.initialize(initialization)
-    with pytest.raises(ValueError, match="checkpoint_path is null"):
-        FlowDrivePlanner(checkpoint_path=None).initialize(initialization)
+    with pytest.raises(ValueError, match="checkpoint_path is null but checkpoint_format is 'official'"):
+        FlowDrivePlanner(checkpoint_path=None, checkpoint_format="official").initialize(initialization)
+
+
+def test_no_checkpoint_path_plans_with_the_embedded_model() -> None:
+    from flowdrive_planner.model.checkpoint import load_checkpoint
+    from flowdrive_planner.weights import embedded_checkpoint
+
+    scenario = RoadScenario()
+    _, initialization = simulation_input(scenario)
+    planner = FlowDrivePlanner(checkpoint_path=None, mode="flowdrive", num_threads=1)
+    planner.initialize(initialization)
+    shipped = load_checkpoint(embedded_checkpoint())
+    loaded = dict(planner.core.net.named_parameters())  # type: ignore[union-attr]
+    assert all(torch.equal(loaded[name], value) for name, value in shipped.named_parameters())
 
 
 def test_bad_settings_fail_at_construction_with_the_field_name() -> None:
