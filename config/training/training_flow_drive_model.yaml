@@ -2,7 +2,7 @@
 # The devkit's run_training experiment for FlowDrive: `+training=training_flow_drive_model` (the devkit's
 # +training=training_<model> pattern; needs hydra.searchpath=[pkg://flowdrive_planner.config, ...]).
 # Not one of our own trainer's configs (small_cpu.yaml, paper.yaml): this file is read by the devkit's hydra only.
-# Commands and outputs: docs/nuplan.md ("Training with run_training"). Units in the comments.
+# Commands and outputs: docs/nuplan_training.md. Units in the comments.
 job_name: flow_drive_model
 py_func: train
 objective_aggregate_mode: mean     # one objective

@@ -34,6 +34,7 @@ __all__ = [
     "FORMAT_VERSION",
     "CheckpointContents",
     "CheckpointError",
+    "check_state_dict",
     "export_official_checkpoint",
     "import_official_checkpoint",
     "load_checkpoint",
@@ -129,7 +130,7 @@ def _names(names: Sequence[str], limit: int = 10) -> str:
     return f"[{shown}{f', ... and {len(names) - limit} more' if len(names) > limit else ''}]"
 
 
-def _check_state_dict(state: Mapping[str, Any], net: nn.Module, where: str) -> None:
+def check_state_dict(state: Mapping[str, Any], net: nn.Module, where: str) -> None:
     expected = net.state_dict()
     missing = [name for name in expected if name not in state]
     unexpected = [name for name in state if name not in expected]
@@ -185,7 +186,7 @@ def read_checkpoint(path: PathLike, map_location: Any = "cpu") -> CheckpointCont
     except (TypeError, ValueError, KeyError) as error:
         raise CheckpointError(f"checkpoint {path}: invalid config or normalization ({error})") from error
     net = FlowDriveNet(config, stats)
-    _check_state_dict(payload["state_dict"], net, f"checkpoint {path}")
+    check_state_dict(payload["state_dict"], net, f"checkpoint {path}")
     net.load_state_dict(payload["state_dict"], strict=True)
     net.eval()
     return CheckpointContents(net, payload.get("ema_state"), dict(payload.get("extra") or {}), version)

@@ -84,8 +84,11 @@ class FlowDriveEMACallback(pl.Callback):
         """The model's EMA, attached on first use (a restored EMA state is applied by ``attach_ema``)."""
         model = _flow_drive_model(pl_module)
         if model.ema is None:
-            model.attach_ema(EMA(model.net, max_decay=self.max_decay, min_decay=self.min_decay,
-                                 schedule=self.schedule))  # fmt: skip
+            # Defensive: an EMA first built under inference mode (validation in some Lightning versions) would hold
+            # inference tensors that can never be updated in place. (Lightning 2.6's sanity check does not hit it.)
+            with torch.inference_mode(False):
+                model.attach_ema(EMA(model.net, max_decay=self.max_decay, min_decay=self.min_decay,
+                                     schedule=self.schedule))  # fmt: skip
         assert model.ema is not None
         return model.ema
 

@@ -13,8 +13,9 @@ heading [rad], ego frame). Per batch it runs the steps of our trainer's ``Traine
 
 Random streams (per-call ``torch.Generator`` on the CPU, as in our trainer): training draws (augmentation, ``t``,
 ``z``) come from one stream per process, seeded by ``(seed, rank)``; validation draws are seeded by the batch's
-scenario tokens, so a scenario's validation loss does not depend on batch order. The training stream is not saved in
-Lightning checkpoints: a resumed run continues with a fresh stream.
+scenario tokens (in order), so the same validation batch always gets the same draws (a scenario's draws still depend
+on which batch, and where in it, it lands). The training stream is not saved in Lightning checkpoints: a resumed run
+continues with a fresh stream.
 
 The devkit's ``scenario_type_loss_weighting`` multiplies each sample's squared errors (types without an entry weigh
 1, the devkit's convention); with all weights 1 the result is our loss exactly.

@@ -30,7 +30,7 @@ import torch
 from omegaconf import Container, OmegaConf
 
 from flowdrive_planner.features.normalize import NormalizationStats
-from flowdrive_planner.model.checkpoint import CheckpointError, _check_state_dict, save_checkpoint
+from flowdrive_planner.model.checkpoint import CheckpointError, check_state_dict, save_checkpoint
 from flowdrive_planner.model.config import ModelConfig
 from flowdrive_planner.model.ema import EMA
 from flowdrive_planner.model.net import FlowDriveNet
@@ -138,7 +138,7 @@ def network_from_lightning_state(state_dict: Mapping[str, Any], where: str, use_
     prefix = key[: -len(_EXTRA_STATE_SUFFIX)] + NET_PREFIX
     weights = {name[len(prefix) :]: value for name, value in state_dict.items() if name.startswith(prefix)}
     net = FlowDriveNet(config, stats)
-    _check_state_dict(weights, net, f"{where} (prefix {prefix!r})")
+    check_state_dict(weights, net, f"{where} (prefix {prefix!r})")
     net.load_state_dict(weights, strict=True)
     if use_ema and ema_state is not None:
         ema = EMA(net)

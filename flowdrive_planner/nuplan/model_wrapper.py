@@ -187,8 +187,8 @@ class FlowDriveModel(TorchModuleWrapper):
         """Inherited from ``torch.nn.Module``: check that ``state`` describes this network; keep its EMA.
 
         Raises:
-            CheckpointError: another format, or a config / normalization other than this model's (the differing
-                fields are named).
+            CheckpointError: not this extra state's format (or an invalid one).
+            ValueError: a config / normalization other than this model's (the differing config fields are named).
         """
         config, stats, ema_state = parse_model_extra_state(state, "FlowDriveModel extra state")
         if config != self.net.config:
