@@ -36,18 +36,13 @@ from nuplan.planning.training.preprocessing.features.trajectory import Trajector
 from flowdrive_planner.flow.loss import FlowMatchingTerms, flow_matching_terms
 from flowdrive_planner.nuplan.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveFlowInput
 from flowdrive_planner.training.augmentation import AugmentationConfig, augment
+from flowdrive_planner.training.distributed import DistInfo
 from flowdrive_planner.training.trainer import future_to_state
 from flowdrive_planner.validation import known_fields
 
 __all__ = ["FlowMatchingObjective"]
 
 _TIME_SAMPLING = ("grid", "uniform")
-
-
-def _rank() -> int:
-    if torch.distributed.is_available() and torch.distributed.is_initialized():
-        return int(torch.distributed.get_rank())
-    return 0
 
 
 class FlowMatchingObjective(AbstractObjective):
@@ -118,7 +113,7 @@ class FlowMatchingObjective(AbstractObjective):
     def training_generator(self) -> torch.Generator:
         """This process's training stream (created on first use from ``(seed, rank)``)."""
         if self._generator is None:
-            seed = int(np.random.SeedSequence([self._seed, _rank()]).generate_state(1, np.uint64)[0])
+            seed = int(np.random.SeedSequence([self._seed, DistInfo.current().rank]).generate_state(1, np.uint64)[0])
             self._generator = torch.Generator().manual_seed(seed)
         return self._generator
 

@@ -174,11 +174,11 @@ def render_report(plan: AblationPlan, commands: Sequence[str], title: str = "Bal
     lines.append(f"Suite `{first['suite']}`, {first['scenarios']} scenarios per evaluation{subset}; mean nuPlan "
                  "closed-loop score.")  # fmt: skip
     for strategy in plan.strategies:
-        info = plan.run_dir(strategy) / "train_time.json"
-        if info.is_file():
-            minutes = json.loads(info.read_text())["minutes"]
-            lines.append(f"- {STRATEGY_LABELS[strategy]}: trained in {minutes:.1f} min "
-                         f"({plan.config.loop.max_steps} steps of {plan.config.loop.batch_size} samples).")  # fmt: skip
+        info, used = plan.run_dir(strategy) / "train_time.json", plan.run_dir(strategy) / "config.json"
+        if info.is_file() and used.is_file():  # the run's own settings, not this command's
+            minutes, loop = json.loads(info.read_text())["minutes"], json.loads(used.read_text())["loop"]
+            lines.append(f"- {STRATEGY_LABELS[strategy]}: trained in {minutes:.1f} min wall time "
+                         f"({loop['max_steps']} steps of {loop['batch_size']} samples).")  # fmt: skip
     lines += ["", "| model | " + " | ".join(_column(m, r) for m in plan.modes for r in plan.reactive) + " |"]
     lines.append("|---" * (1 + len(plan.modes) * len(plan.reactive)) + "|")
     base = [_cell(results, evaluation_name(Evaluation(BASELINE, None, r), plan.per_type), "all") for r in plan.reactive]

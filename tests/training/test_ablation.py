@@ -58,6 +58,11 @@ def test_training_writes_a_model_once_and_a_second_call_reuses_it(exported_datas
     assert saved["data"]["balance"] == "scenario" and saved["loop"]["max_steps"] == 2
     stamp = model.stat().st_mtime_ns
     assert train_strategy(plan, "scenario") == model and model.stat().st_mtime_ns == stamp
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "baseline-constant_velocity-nr.json").write_text(json.dumps(
+        {"meta": {"suite": "synthetic-val", "scenarios": 1, "per_type": None}, "types": {}}))  # fmt: skip
+    other = AblationPlan(root=tmp_path, config=load_training_config(), strategies=("scenario",), reactive=(False,))
+    assert "(2 steps of 4 samples)" in render_report(other, [])  # the run's settings, not the report command's
 
 
 def _fake_run_suite(calls: List[str]):  # type: ignore[no-untyped-def]
