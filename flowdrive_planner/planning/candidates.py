@@ -85,10 +85,21 @@ class FlowSampler:
         """``[B, K, T, 4]`` normalized candidates (x, y, cos, sin) for the ``B`` scenes of ``context``."""
         config = self.config
         schedule = cast(ScheduleName, config.schedule)
+        shape = _trajectory_shape(net)
         if self.mode == "flowdrive":
-            return sample_candidates(net, context, 1, generator, "independent", config.num_steps, schedule)
+            return sample_candidates(net, context, 1, generator, "independent", config.num_steps, schedule, **shape)
         mode = cast(CandidateMode, config.candidate_mode)
-        return sample_candidates(net, context, config.guidance, generator, mode, config.num_steps, schedule)
+        return sample_candidates(net, context, config.guidance, generator, mode, config.num_steps, schedule, **shape)
+
+
+def _trajectory_shape(net: Any) -> Dict[str, Any]:
+    """``horizon``, ``action_dim`` and ``time_scale`` of a network with a ``ModelConfig`` (a stub without one gets
+    the sampler's defaults, the released layout)."""
+    config = getattr(net, "config", None)
+    names = ("horizon", "action_dim", "time_scale")
+    if config is None or not all(hasattr(config, name) for name in names):
+        return {}
+    return {name: getattr(config, name) for name in names}
 
 
 def decode_candidates(normalized: torch.Tensor, normalizer: StateNormalizer) -> torch.Tensor:

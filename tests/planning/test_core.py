@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from flowdrive_planner.features import FlowDriveFeatures, StateNormalizer
+from flowdrive_planner.features import FlowDriveFeatures, StateNormalizer, build_features
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model import save_checkpoint
 from flowdrive_planner.planning import CoreConfig, FlowDriveCore, Plan, PostprocessConfig, ScoringOutcome
@@ -131,6 +131,23 @@ def test_flowdrive_mode_returns_one_unscored_candidate() -> None:
     scored = FlowDriveCore(small_net(), CoreConfig(mode="flowdrive", score_single_candidate=True))
     plan = scored.plan(lead_vehicle_scene(), torch.Generator().manual_seed(0))
     assert plan.scores is not None and plan.scores.shape == (1,)
+
+
+def test_the_sampler_follows_the_networks_horizon() -> None:
+    import dataclasses
+
+    from flowdrive_planner.model import FlowDriveNet
+
+    from .scenes import small_config
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        net = FlowDriveNet(dataclasses.replace(small_config(), horizon=20)).eval()
+    with torch.no_grad():
+        context = net.encode(build_features(lead_vehicle_scene()))
+        for mode in ("flowdrive", "flowdrive_star"):
+            samples = FlowSampler(mode)(net, context, torch.Generator().manual_seed(0))  # type: ignore[arg-type]
+            assert samples.shape == (1, 1 if mode == "flowdrive" else 30, 20, 4)
 
 
 def test_same_seed_same_plan() -> None:
