@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from flowdrive_planner.simulation.baselines import make_planner
 from flowdrive_planner.simulation.closed_loop import SimulationConfig, run_scenario
@@ -25,7 +26,13 @@ def test_flowdrive_runs_in_closed_loop(reference_dir: Path) -> None:
         assert np.linalg.norm(plan.candidates[:, 0, :2] - result.ego[0, :2], axis=-1).max() < 20.0
 
 
-def test_flowdrive_needs_a_checkpoint() -> None:
+def test_without_a_checkpoint_flowdrive_uses_the_embedded_model() -> None:
+    from flowdrive_planner.weights import embedded_checkpoint
+
     scenario = generate_scenario(2, "following_lane_with_lead")
-    with pytest.raises(ValueError, match="checkpoint"):
-        make_planner("flowdrive", scenario)
+    planner = make_planner("flowdrive", scenario)
+    shipped = torch.load(embedded_checkpoint(), weights_only=True)["state_dict"]
+    loaded = planner.core.net.state_dict()  # type: ignore[attr-defined]
+    assert all(torch.equal(loaded[name], value) for name, value in shipped.items())
+    with pytest.raises(ValueError, match="--checkpoint-format official needs --checkpoint"):
+        make_planner("flowdrive", scenario, {"checkpoint_format": "official"})
