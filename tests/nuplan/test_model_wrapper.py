@@ -1,5 +1,5 @@
 """The run_training model wrapper: the flow loss through the devkit's interfaces, eval-mode trajectories, EMA,
-Lightning checkpoints for the planner, and the configs under the devkit's hydra."""
+Lightning checkpoints for the planner (the configs: test_model_configs.py)."""
 
 from __future__ import annotations
 
@@ -363,42 +363,3 @@ def test_a_checkpoint_written_during_ema_validation_keeps_the_trained_weights(ba
         torch.testing.assert_close(dict(model.net.named_parameters())[name], value, rtol=0, atol=0)
     shadow = checkpoint["state_dict"]["model._extra_state"]["ema"]["shadow"]
     assert all(torch.equal(shadow[name], ema.shadow[name]) for name in trained)
-
-
-# --------------------------------------------------------------------------------------------------------------------
-def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
-    import nuplan.planning.script as devkit_script
-    from hydra import compose, initialize_config_dir
-    from hydra.utils import instantiate
-    from nuplan.planning.script.builders.model_builder import build_torch_module_wrapper
-    from nuplan.planning.script.builders.objectives_builder import build_objectives
-    from nuplan.planning.script.builders.splitter_builder import build_splitter
-    from nuplan.planning.script.builders.training_metrics_builder import build_training_metrics
-
-    from flowdrive_planner.nuplan.splitter import FractionSplitter
-
-    config_dir = str(Path(devkit_script.__file__).parent / "config" / "training")
-    searchpath = ("hydra.searchpath=[pkg://flowdrive_planner.config, pkg://nuplan.planning.script.config.common, "
-                  "pkg://nuplan.planning.script.experiments]")  # fmt: skip
-    overrides = ["+training=training_flow_drive_model", searchpath, "splitter=synthetic",
-                 "model.network.hidden_dim=32", "model.network.num_heads=2", "model.network.num_agents=8"]  # fmt: skip
-    with initialize_config_dir(config_dir=config_dir, version_base=None):
-        cfg = compose("default_training", overrides=overrides)
-    assert cfg.py_func == "train" and cfg.objective_aggregate_mode == "mean"
-    model = build_torch_module_wrapper(cfg.model)
-    assert isinstance(model, FlowDriveModel)
-    assert model.net.config.hidden_dim == 32 and model.net.config.num_agents == 8
-    assert model.get_list_of_required_feature()[0].feature_config.num_agents == 8  # linked by interpolation
-    assert model.future_trajectory_sampling.num_poses == 40
-    assert math.isclose(model.future_trajectory_sampling.time_horizon, 4.0)
-    objectives = build_objectives(cfg)
-    assert len(objectives) == 1 and isinstance(objectives[0], FlowMatchingObjective)
-    assert objectives[0].augmentation == AugmentationConfig()  # the YAML lists the defaults
-    assert build_training_metrics(cfg) == []
-    assert isinstance(build_splitter(cfg.splitter), FractionSplitter)
-    callbacks = [instantiate(cfg.callbacks[name]) for name in ("flow_drive_ema_callback", "safe_checkpoint_callback")]
-    assert isinstance(callbacks[0], FlowDriveEMACallback) and isinstance(callbacks[1], SafeCheckpointCallback)
-    assert "data_augmentation" not in cfg  # the objective augments
-    # the model YAML lists every ModelConfig field with its default
-    node = OmegaConf.load(Path(__file__).resolve().parents[2] / "config" / "model" / "flow_drive_model.yaml")
-    assert FlowDriveModel(network=OmegaConf.to_container(node.network)).net.num_parameters() == 5_533_316
