@@ -31,12 +31,12 @@ def test_a_missing_embedded_model_names_the_file_and_the_rebuild_docs(monkeypatc
 
 
 def test_simulate_without_a_checkpoint_uses_the_embedded_model_and_drives(tmp_path: Path) -> None:
-    # FlowDrive (one sample per step) on the first suite scenario of a free-flow type: the embedded model must keep
-    # the lane and make progress, where constant velocity drifts off a curved road.
+    # FlowDrive (one sample per step, no scoring) on the first overtaking scenario: the embedded model must stay on
+    # the road and make progress around the slow lead, where constant velocity drives off it.
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        cases, _ = load_suite("synthetic-val", 1, ["following_lane_without_lead"])
+        cases, _ = load_suite("synthetic-val", 1, ["overtaking_slow_lead"])
         learned = run_case((cases[0], "flowdrive", False, {"seed": "0"}))
         baseline = run_case((cases[0], "constant_velocity", False, {}))
     finally:
