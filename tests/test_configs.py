@@ -88,6 +88,7 @@ def test_the_catalog_sees_the_shipped_files_with_their_kinds() -> None:
     expected = {
         "core/default.yaml": CORE,
         "suite/synthetic_val.yaml": SUITE,
+        "suite/synthetic_test.yaml": SUITE,
         "training/paper.yaml": TRAINING,
         "training/small_cpu.yaml": TRAINING,
         "planner/flow_drive.yaml": SIMULATION_GROUP,
@@ -129,6 +130,18 @@ def test_suite_configs_load_by_their_name(file: ConfigFile) -> None:
     assert len({case.seed for case in cases}) == len(cases)
     assert [case.scenario_type for case in cases[:: node["scenarios_per_type"]]] == node["types"]
     assert reactive is bool(node.get("simulation", {}).get("reactive", False))
+
+
+def test_suites_share_no_seed_with_each_other_or_with_training_data() -> None:
+    training_limit = int(_yaml(next(f for f in FILES if f.relative == "suite/synthetic_val.yaml"))["seed_offset"])
+    seen: Dict[int, str] = {}
+    for file in _of_kind(SUITE):
+        name = _yaml(file)["name"]
+        for case in load_suite(name)[0]:
+            assert case.seed >= training_limit, f"{name}: seed {case.seed} is in the training range"
+            assert case.seed not in seen, f"{name} and {seen.get(case.seed)} share seed {case.seed}"
+            seen[case.seed] = name
+    assert len(_of_kind(SUITE)) >= 2
 
 
 @pytest.mark.parametrize("file", _of_kind(TRAINING), ids=_ids(_of_kind(TRAINING)))
