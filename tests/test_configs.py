@@ -142,6 +142,9 @@ def test_suites_share_no_seed_with_each_other_or_with_training_data() -> None:
             assert case.seed not in seen, f"{name} and {seen.get(case.seed)} share seed {case.seed}"
             seen[case.seed] = name
     assert len(_of_kind(SUITE)) >= 2
+    # the held-out suite measures the same thing as synthetic-val on other seeds (docs/synthetic.md)
+    shapes = {(tuple(_yaml(f)["types"]), _yaml(f)["scenarios_per_type"]) for f in _of_kind(SUITE)}
+    assert len(shapes) == 1, "every suite must list the same types with the same number of scenarios per type"
 
 
 @pytest.mark.parametrize("file", _of_kind(TRAINING), ids=_ids(_of_kind(TRAINING)))
