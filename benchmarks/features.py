@@ -89,8 +89,10 @@ def main() -> None:
     timings.sort()
     print(f"build_features: {args.agents} agents, {in_range}/{args.lanes} lanes in range, {args.calls} calls")
     print(f"  first call (fills the resampling cache): {first_ms:.2f} ms")
-    print(f"  median {statistics.median(timings):.3f} ms, p90 {timings[int(0.9 * len(timings))]:.3f} ms, "
-          f"min {timings[0]:.3f} ms")  # fmt: skip
+    print(
+        f"  median {statistics.median(timings):.3f} ms, p90 {timings[int(0.9 * len(timings))]:.3f} ms, "
+        f"min {timings[0]:.3f} ms"
+    )
 
 
 if __name__ == "__main__":

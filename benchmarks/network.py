@@ -54,8 +54,18 @@ def random_features(
     limit[:, :lanes] = 13.4
     route = torch.zeros(1, 70, 1, dtype=torch.int64)
     route[:, : lanes // 3] = 1
-    return FlowDriveFeatures(ego, past, objects, polylines, limit, limit > 0, route, torch.zeros(1, 25, 20, 12),
-                             torch.zeros(1, 25, 1), torch.zeros(1, 25, 1, dtype=torch.bool))  # fmt: skip
+    return FlowDriveFeatures(
+        ego,
+        past,
+        objects,
+        polylines,
+        limit,
+        limit > 0,
+        route,
+        torch.zeros(1, 25, 20, 12),
+        torch.zeros(1, 25, 1),
+        torch.zeros(1, 25, 1, dtype=torch.bool),
+    )
 
 
 Case = Tuple[str, Callable[[], torch.Tensor]]

@@ -27,8 +27,19 @@ from flowdrive_planner.scene import AgentTracks, AgentType, EgoState, Lane, MapV
 LANE_WIDTH = 3.5  # [m]
 SEGMENT_M = 20.0  # [m]
 HISTORY = 21  # frames
-STEPS = ("route", "features", "encode", "sample", "postprocess", "score", "score.context", "score.track",
-         "score.metrics", "select", "total")  # fmt: skip
+STEPS = (
+    "route",
+    "features",
+    "encode",
+    "sample",
+    "postprocess",
+    "score",
+    "score.context",
+    "score.track",
+    "score.metrics",
+    "select",
+    "total",
+)
 
 
 def _line(xs: np.ndarray, y: float) -> np.ndarray:
@@ -44,31 +55,55 @@ def build_scene(num_agents: int = 50, lanes_across: int = 5, segments: int = 10,
         xs = np.arange(x0, x0 + SEGMENT_M + 1e-9, 1.0)
         for lane in range(lanes_across):
             low = (lane - lanes_across // 2 - 0.5) * LANE_WIDTH
-            lanes.append(Lane(
-                id=f"l{segment}_{lane}", centerline=_line(xs, low + LANE_WIDTH / 2),
-                left_boundary=_line(xs, low + LANE_WIDTH), right_boundary=_line(xs, low),
-                roadblock_id=f"rb{segment}", speed_limit_mps=13.4,
-                successors=(f"l{segment + 1}_{lane}",) if segment + 1 < segments else (),
-                predecessors=(f"l{segment - 1}_{lane}",) if segment else (),
-            ))  # fmt: skip
+            lanes.append(
+                Lane(
+                    id=f"l{segment}_{lane}",
+                    centerline=_line(xs, low + LANE_WIDTH / 2),
+                    left_boundary=_line(xs, low + LANE_WIDTH),
+                    right_boundary=_line(xs, low),
+                    roadblock_id=f"rb{segment}",
+                    speed_limit_mps=13.4,
+                    successors=(f"l{segment + 1}_{lane}",) if segment + 1 < segments else (),
+                    predecessors=(f"l{segment - 1}_{lane}",) if segment else (),
+                )
+            )
     times = np.arange(-(HISTORY - 1), 1) * 0.1
-    ego = EgoState(time_s=times, rear_axle=np.stack([8.0 * times, np.zeros(HISTORY), np.zeros(HISTORY)], axis=-1),
-                   velocity=np.tile([8.0, 0.0], (HISTORY, 1)), acceleration=np.zeros((HISTORY, 2)))  # fmt: skip
+    ego = EgoState(
+        time_s=times,
+        rear_axle=np.stack([8.0 * times, np.zeros(HISTORY), np.zeros(HISTORY)], axis=-1),
+        velocity=np.tile([8.0, 0.0], (HISTORY, 1)),
+        acceleration=np.zeros((HISTORY, 2)),
+    )
     lane_index = rng.integers(0, lanes_across, num_agents)
     x = rng.uniform(-50.0, 50.0, num_agents)
     x[np.abs(x) < 6.0] += 12.0  # keep ego's own footprint free
     y = (lane_index - lanes_across // 2) * LANE_WIDTH + rng.normal(0.0, 0.2, num_agents)
     speed = rng.uniform(0.0, 12.0, num_agents)
-    poses = np.stack([x[:, None] + speed[:, None] * times, np.repeat(y[:, None], HISTORY, 1),
-                      np.zeros((num_agents, HISTORY))], axis=-1)  # fmt: skip
+    poses = np.stack(
+        [x[:, None] + speed[:, None] * times, np.repeat(y[:, None], HISTORY, 1), np.zeros((num_agents, HISTORY))],
+        axis=-1,
+    )
     velocities = np.stack([np.repeat(speed[:, None], HISTORY, 1), np.zeros((num_agents, HISTORY))], axis=-1)
-    agents = AgentTracks(tuple(f"agent_{i}" for i in range(num_agents)), np.full(num_agents, AgentType.VEHICLE),
-                         poses, velocities, np.tile([2.0, 4.8], (num_agents, HISTORY, 1)),
-                         np.ones((num_agents, HISTORY), dtype=bool))  # fmt: skip
-    cones = StaticObjects(np.full(5, 2), np.stack([np.linspace(15, 45, 5), np.full(5, 2 * LANE_WIDTH), np.zeros(5)], 1),
-                          np.full((5, 2), 0.5))  # fmt: skip
-    return Scene(ego=ego, agents=agents, static_objects=cones, map=MapView(tuple(lanes)),
-                 route_roadblock_ids=tuple(f"rb{s}" for s in range(segments)))  # fmt: skip
+    agents = AgentTracks(
+        tuple(f"agent_{i}" for i in range(num_agents)),
+        np.full(num_agents, AgentType.VEHICLE),
+        poses,
+        velocities,
+        np.tile([2.0, 4.8], (num_agents, HISTORY, 1)),
+        np.ones((num_agents, HISTORY), dtype=bool),
+    )
+    cones = StaticObjects(
+        np.full(5, 2),
+        np.stack([np.linspace(15, 45, 5), np.full(5, 2 * LANE_WIDTH), np.zeros(5)], 1),
+        np.full((5, 2), 0.5),
+    )
+    return Scene(
+        ego=ego,
+        agents=agents,
+        static_objects=cones,
+        map=MapView(tuple(lanes)),
+        route_roadblock_ids=tuple(f"rb{s}" for s in range(segments)),
+    )
 
 
 def time_mode(core: FlowDriveCore, scene: Scene, repeats: int, warmup: int) -> Dict[str, float]:
@@ -99,8 +134,10 @@ def main() -> None:
     for mode in ("flowdrive_star", "flowdrive"):
         core = FlowDriveCore(net, CoreConfig(mode=mode, sampling=sampling))
         results[mode] = time_mode(core, scene, args.repeats, args.warmup)
-    print(f"planner step, {len(scene.agents)} agents, {len(scene.map)} lanes, {args.threads} threads, "
-          f"sampling {args.candidate_mode}; median of {args.repeats} steps [ms]")  # fmt: skip
+    print(
+        f"planner step, {len(scene.agents)} agents, {len(scene.map)} lanes, {args.threads} threads, "
+        f"sampling {args.candidate_mode}; median of {args.repeats} steps [ms]"
+    )
     print(f"{'step':<15}{'FlowDrive* (K=30)':>20}{'FlowDrive (K=1)':>18}")
     for step in STEPS:
         cells = [f"{results[mode][step]:.1f}" if step in results[mode] else "-" for mode in results]

@@ -30,9 +30,9 @@ def _lane_polygon(x_start: float, x_end: float, y_low: float) -> Polygon:
     return Polygon(np.concatenate([lower, upper]))
 
 
-def build_scene(num_agents: int = 50, num_lanes: int = 50, num_candidates: int = 30, seed: int = 0) -> Tuple[
-    np.ndarray, np.ndarray, ScoringContext
-]:  # fmt: skip
+def build_scene(
+    num_agents: int = 50, num_lanes: int = 50, num_candidates: int = 30, seed: int = 0
+) -> Tuple[np.ndarray, np.ndarray, ScoringContext]:
     """Reference poses ``[K, 41, 3]``, simulated states ``[K, 41, 11]`` and the context of a synthetic scene."""
     rng = np.random.default_rng(seed)
     lanes_across, segments = 10, max(num_lanes // 10, 1)
@@ -111,8 +111,10 @@ def main() -> None:
         result = score_candidates(states, context, config)
         elapsed = _median_ms(partial(score_candidates, states, context, config), args.repeats)
         colliding = int((result.metrics.no_at_fault_collision < 1).sum())
-        print(f"score  30 x 41, 50 agents, 50 lanes, mode={mode:<10}: {elapsed:7.2f} ms median "
-              f"(best {result.best_index}, {colliding} colliding)")  # fmt: skip
+        print(
+            f"score  30 x 41, 50 agents, 50 lanes, mode={mode:<10}: {elapsed:7.2f} ms median "
+            f"(best {result.best_index}, {colliding} colliding)"
+        )
     elapsed = _median_ms(partial(simulate, reference, context.ego_state, context.vehicle, DT), args.repeats)
     print(f"track  30 x 41 (LQR + bicycle)                        : {elapsed:7.2f} ms median")
     if args.fixtures:

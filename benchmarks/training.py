@@ -33,8 +33,17 @@ CONFIGS = Path(__file__).resolve().parents[1] / "config" / "training"
 def configuration(name: str, data: Path, output: Path, batch: int, workers: int) -> TrainingConfig:
     """The named configuration with the benchmark's data, batch, workers and no checkpoints."""
     config = load_training_config(CONFIGS / f"{name}.yaml")
-    loop = replace(config.loop, output_dir=str(output), batch_size=batch, max_steps=10**6, checkpoint_every=10**6,
-                   grad_accum_steps=1, progress=False, resume=False, device="cpu")  # fmt: skip
+    loop = replace(
+        config.loop,
+        output_dir=str(output),
+        batch_size=batch,
+        max_steps=10**6,
+        checkpoint_every=10**6,
+        grad_accum_steps=1,
+        progress=False,
+        resume=False,
+        device="cpu",
+    )
     data_config = replace(config.data, path=str(data), num_workers=workers)
     return replace(config, loop=loop, data=data_config)
 
@@ -70,15 +79,19 @@ def main() -> None:
         if data is None:
             data = Path(folder) / "data"
             export_dataset(data, ExportConfig(num_scenarios=args.scenarios, scenarios_per_shard=2), progress=False)
-        print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {args.batch}, {args.workers} "
-              f"loader workers, {args.steps} timed steps after {args.warmup} warm-up; data {data}")  # fmt: skip
+        print(
+            f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {args.batch}, {args.workers} "
+            f"loader workers, {args.steps} timed steps after {args.warmup} warm-up; data {data}"
+        )
         print(f"{'config':10s} {'parameters':>11s} {'train samples/s':>16s} {'s/step':>8s} {'loader samples/s':>17s}")
         for name in args.configs:
             config = configuration(name, data, Path(folder) / f"run_{name}", args.batch, args.workers)
             train_rate, load_rate, parameters = measure(config, args.steps, args.warmup)
             default = " (official)" if config.model == ModelConfig() else ""
-            print(f"{name:10s} {parameters:11,d} {train_rate:16.1f} {args.batch / train_rate:8.2f} "
-                  f"{load_rate:17.1f}{default}")  # fmt: skip
+            print(
+                f"{name:10s} {parameters:11,d} {train_rate:16.1f} {args.batch / train_rate:8.2f} "
+                f"{load_rate:17.1f}{default}"
+            )
 
 
 if __name__ == "__main__":

@@ -95,5 +95,7 @@ class FlowDriveModelFeature(AbstractModelFeature):
         """Inherited: the samples of a batch (a sample unpacks to itself)."""
         if not self.is_batched:
             return [self]
-        return [FlowDriveModelFeature({key: value[index] for key, value in self.data.items()})
-                for index in range(self.batch_size)]  # fmt: skip
+        return [
+            FlowDriveModelFeature({key: value[index] for key, value in self.data.items()})
+            for index in range(self.batch_size)
+        ]

@@ -32,8 +32,9 @@ class FlowDriveFeatureBuilder(AbstractFeatureBuilder):
         conversion: :class:`ConversionConfig` fields (None: defaults).
     """
 
-    def __init__(self, features: Optional[Mapping[str, Any]] = None,
-                 conversion: Optional[Mapping[str, Any]] = None) -> None:  # fmt: skip
+    def __init__(
+        self, features: Optional[Mapping[str, Any]] = None, conversion: Optional[Mapping[str, Any]] = None
+    ) -> None:
         self.feature_config = FeatureConfig(**dict(features or {}))
         self.conversion_config = ConversionConfig.from_dict(conversion)
         self._converter: Optional[SceneConverter] = None

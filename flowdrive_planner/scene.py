@@ -188,8 +188,14 @@ class AgentTracks:
     @classmethod
     def empty(cls, num_frames: int = 21) -> AgentTracks:
         """No agents, with ``num_frames`` history frames."""
-        return cls((), np.zeros(0), np.zeros((0, num_frames, 3)), np.zeros((0, num_frames, 2)),
-                   np.zeros((0, num_frames, 2)), np.zeros((0, num_frames), dtype=bool))  # fmt: skip
+        return cls(
+            (),
+            np.zeros(0),
+            np.zeros((0, num_frames, 3)),
+            np.zeros((0, num_frames, 2)),
+            np.zeros((0, num_frames, 2)),
+            np.zeros((0, num_frames), dtype=bool),
+        )
 
     def __len__(self) -> int:
         return len(self.track_ids)

@@ -25,8 +25,9 @@ DEVKIT_SEARCHPATH = ["pkg://nuplan.planning.script.config.common", "pkg://nuplan
 
 def _instructions() -> List[List[str]]:
     """The Dockerfile's instructions as [KEYWORD, rest] (continuation lines joined, comments dropped)."""
-    lines = [line for line in DOCKER_DIR.joinpath("Dockerfile").read_text().splitlines()
-             if not line.lstrip().startswith("#")]  # fmt: skip
+    lines = [
+        line for line in DOCKER_DIR.joinpath("Dockerfile").read_text().splitlines() if not line.lstrip().startswith("#")
+    ]
     joined = re.sub(r"\\\n", " ", "\n".join(lines))
     return [line.strip().split(None, 1) for line in joined.splitlines() if line.strip()]
 
@@ -84,7 +85,11 @@ def _ignored(path: str, patterns: List[str]) -> bool:
 def test_the_ignore_matcher_follows_dockers_rules() -> None:
     patterns = ["*", "!src/", "!docker/run.sh", "**/__pycache__"]
     assert [_ignored(p, patterns) for p in ("src/a/b.py", "docker/run.sh", "src/__pycache__/b.pyc", ".venv/x")] == [
-        False, False, True, True]  # fmt: skip
+        False,
+        False,
+        True,
+        True,
+    ]
 
 
 def test_the_image_exposes_and_configures_the_devkit_submission_port() -> None:
@@ -115,8 +120,11 @@ def test_the_image_copies_every_package_source_from_a_context_that_holds_it() ->
     required = {"pyproject.toml", "README.md", *package_dirs().values()}
     assert required <= sources, f"not copied into the image: {sorted(required - sources)}"
     assert any(re.search(r"pip install -c \S+ /tmp/flowdrive-src", run) for run in _values("RUN"))
-    patterns = [line.strip() for line in (DOCKER_DIR / "Dockerfile.dockerignore").read_text().splitlines()
-                if line.strip() and not line.startswith("#")]  # fmt: skip
+    patterns = [
+        line.strip()
+        for line in (DOCKER_DIR / "Dockerfile.dockerignore").read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    ]
     files = []
     for source in sorted(sources):
         root = REPO_ROOT / source

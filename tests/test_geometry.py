@@ -29,8 +29,9 @@ def test_known_transform() -> None:
     np.testing.assert_allclose(global_to_local_points(np.array([10.0, 8.0]), anchor), [3.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(global_to_local_points(np.array([7.0, 5.0]), anchor), [0.0, 3.0], atol=1e-12)
     np.testing.assert_allclose(global_to_local_vectors(np.array([1.0, 0.0]), anchor), [0.0, -1.0], atol=1e-12)
-    np.testing.assert_allclose(global_to_local_poses(np.array([10.0, 8.0, np.pi]), anchor), [3.0, 0.0, np.pi / 2],
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        global_to_local_poses(np.array([10.0, 8.0, np.pi]), anchor), [3.0, 0.0, np.pi / 2], atol=1e-12
+    )
     np.testing.assert_allclose(rotation_matrix(np.pi / 2) @ [1.0, 0.0], [0.0, 1.0], atol=1e-12)
 
 
@@ -40,19 +41,23 @@ def test_round_trips(anchor: np.ndarray, seed: int) -> None:
     rng = np.random.default_rng(seed)
     points = rng.uniform(-1e4, 1e4, (4, 3, 2))
     poses = np.concatenate([points, rng.uniform(-np.pi, np.pi, (4, 3, 1))], -1)
-    np.testing.assert_allclose(local_to_global_points(global_to_local_points(points, anchor), anchor), points,
-                               atol=1e-8)  # fmt: skip
-    np.testing.assert_allclose(local_to_global_vectors(global_to_local_vectors(points, anchor), anchor), points,
-                               atol=1e-8)  # fmt: skip
+    np.testing.assert_allclose(
+        local_to_global_points(global_to_local_points(points, anchor), anchor), points, atol=1e-8
+    )
+    np.testing.assert_allclose(
+        local_to_global_vectors(global_to_local_vectors(points, anchor), anchor), points, atol=1e-8
+    )
     back = local_to_global_poses(global_to_local_poses(poses, anchor), anchor)
     np.testing.assert_allclose(back[..., :2], poses[..., :2], atol=1e-8)
     np.testing.assert_allclose(wrap_angle(back[..., 2] - poses[..., 2]), 0.0, atol=1e-9)
     # the inverse direction too, and distances are preserved
-    np.testing.assert_allclose(global_to_local_points(local_to_global_points(points, anchor), anchor), points,
-                               atol=1e-8)  # fmt: skip
+    np.testing.assert_allclose(
+        global_to_local_points(local_to_global_points(points, anchor), anchor), points, atol=1e-8
+    )
     local = global_to_local_points(points, anchor)
-    np.testing.assert_allclose(np.linalg.norm(local[0, 0] - local[1, 2]), np.linalg.norm(points[0, 0] - points[1, 2]),
-                               rtol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        np.linalg.norm(local[0, 0] - local[1, 2]), np.linalg.norm(points[0, 0] - points[1, 2]), rtol=1e-9
+    )
 
 
 def test_inputs_not_modified() -> None:
@@ -67,13 +72,15 @@ def test_inputs_not_modified() -> None:
 def test_wrap_angle_range_and_equivalence(angle: float) -> None:
     wrapped = float(wrap_angle(angle))
     assert -np.pi < wrapped <= np.pi
-    assert np.isclose(np.cos(wrapped), np.cos(angle), atol=1e-9) and np.isclose(np.sin(wrapped), np.sin(angle),
-                                                                                  atol=1e-9)  # fmt: skip
+    assert np.isclose(np.cos(wrapped), np.cos(angle), atol=1e-9) and np.isclose(
+        np.sin(wrapped), np.sin(angle), atol=1e-9
+    )
 
 
 def test_wrap_angle_boundaries() -> None:
-    np.testing.assert_allclose(wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.0, -3 * np.pi])),
-                               [np.pi, np.pi, np.pi, 0.0, np.pi])  # fmt: skip
+    np.testing.assert_allclose(
+        wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.0, -3 * np.pi])), [np.pi, np.pi, np.pi, 0.0, np.pi]
+    )
     assert wrap_angle(np.pi / 2).shape == ()
 
 

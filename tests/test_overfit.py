@@ -17,8 +17,17 @@ from flowdrive_planner.flow.loss import flow_matching_loss
 from flowdrive_planner.flow.path import draw_noise, sample_time
 from flowdrive_planner.model import FlowDriveNet, ModelConfig
 
-TINY = ModelConfig(hidden_dim=32, num_heads=2, encoder_depth=1, decoder_depth=1, mixer_token_dim=16,
-                   mixer_channel_dim=32, time_frequency_dim=64, dropout=0.0, drop_path=0.0)  # fmt: skip
+TINY = ModelConfig(
+    hidden_dim=32,
+    num_heads=2,
+    encoder_depth=1,
+    decoder_depth=1,
+    mixer_token_dim=16,
+    mixer_channel_dim=32,
+    time_frequency_dim=64,
+    dropout=0.0,
+    drop_path=0.0,
+)
 
 
 def random_features(batch: int, generator: torch.Generator) -> FlowDriveFeatures:
@@ -52,8 +61,18 @@ def random_features(batch: int, generator: torch.Generator) -> FlowDriveFeatures
     limit[:, :35] = 13.4
     route = torch.zeros(batch, 70, 1, dtype=torch.int64)
     route[:, :17] = 1
-    return FlowDriveFeatures(ego, agents, statics, lanes, limit, limit > 0, route, torch.zeros(batch, 25, 20, 12),
-                             torch.zeros(batch, 25, 1), torch.zeros(batch, 25, 1, dtype=torch.bool))  # fmt: skip
+    return FlowDriveFeatures(
+        ego,
+        agents,
+        statics,
+        lanes,
+        limit,
+        limit > 0,
+        route,
+        torch.zeros(batch, 25, 20, 12),
+        torch.zeros(batch, 25, 1),
+        torch.zeros(batch, 25, 1, dtype=torch.bool),
+    )
 
 
 def test_tiny_network_overfits_eight_fixed_samples() -> None:

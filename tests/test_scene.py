@@ -148,8 +148,9 @@ def test_map_queries() -> None:
         view.index_of("nope")
     np.testing.assert_array_equal(view.lanes_within(np.zeros(2), 100.0), [1, 2])
     np.testing.assert_array_equal(view.lanes_within(np.zeros(2), 4.0), [])
-    np.testing.assert_allclose(view.min_centerline_distance(np.array([2, 0]), np.zeros(2)),
-                               [np.hypot(40.0, 10.0), 200.0])  # fmt: skip
+    np.testing.assert_allclose(
+        view.min_centerline_distance(np.array([2, 0]), np.zeros(2)), [np.hypot(40.0, 10.0), 200.0]
+    )
     with pytest.raises(ValueError, match=r"MapView\.lanes: expected unique"):
         MapView((lanes[0], lanes[0]))
     assert MapView().lanes_within(np.zeros(2), 100.0).shape == (0,)

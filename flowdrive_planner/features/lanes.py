@@ -115,8 +115,16 @@ def lane_features(
             on_route = _matches_stored_route(lanes[:count], route_lanes[:stored])
         is_route[:count, 0] = on_route
 
-    return LaneFeatures(lanes, speed_limit, has_speed_limit, is_route, route_lanes, route_speed_limit,
-                        route_has_speed_limit, kept.astype(np.int64))  # fmt: skip
+    return LaneFeatures(
+        lanes,
+        speed_limit,
+        has_speed_limit,
+        is_route,
+        route_lanes,
+        route_speed_limit,
+        route_has_speed_limit,
+        kept.astype(np.int64),
+    )
 
 
 def _matches_stored_route(lanes: np.ndarray, route_lanes: np.ndarray) -> np.ndarray:

@@ -43,8 +43,9 @@ class NormalizationStats:
     def __post_init__(self) -> None:
         for name, (mean, std) in self.values.items():
             if len(mean) != len(std):
-                raise ValueError(f"NormalizationStats[{name}]: expected mean and std of equal length, "
-                                 f"got {len(mean)} and {len(std)}")  # fmt: skip
+                raise ValueError(
+                    f"NormalizationStats[{name}]: expected mean and std of equal length, got {len(mean)} and {len(std)}"
+                )
             if any(s <= 0 for s in std):
                 raise ValueError(f"NormalizationStats[{name}]: expected std > 0, got {list(std)}")
 
@@ -53,8 +54,10 @@ class NormalizationStats:
         mean, std = self.values[name]
         if like.shape[-1] != len(mean):
             raise ValueError(f"{name}: expected {len(mean)} channels for normalization, got {like.shape[-1]}")
-        return (torch.tensor(mean, dtype=like.dtype, device=like.device),
-                torch.tensor(std, dtype=like.dtype, device=like.device))  # fmt: skip
+        return (
+            torch.tensor(mean, dtype=like.dtype, device=like.device),
+            torch.tensor(std, dtype=like.dtype, device=like.device),
+        )
 
     def to_dict(self) -> Dict[str, Dict[str, Sequence[float]]]:
         """Plain mapping ``{field: {"mean": [...], "std": [...]}}`` (for checkpoints and YAML)."""

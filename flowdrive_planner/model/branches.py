@@ -129,8 +129,9 @@ class LaneEncoder(_MixerTrunk):
         self.is_route_emb = nn.Embedding(2, c)
         self._build(config, in_channels=8, length=config.lane_points)
 
-    def forward(self, lanes: torch.Tensor, speed_limit: torch.Tensor, has_speed_limit: torch.Tensor,
-                is_route: torch.Tensor) -> BranchOutput:  # fmt: skip
+    def forward(
+        self, lanes: torch.Tensor, speed_limit: torch.Tensor, has_speed_limit: torch.Tensor, is_route: torch.Tensor
+    ) -> BranchOutput:
         b, n, _, _ = lanes.shape
         traffic = lanes[:, :, 0, 8:12]
         polyline = lanes[..., :8]

@@ -76,8 +76,10 @@ def _check_plain(value: Any, where: str) -> None:
         for index, item in enumerate(value):
             _check_plain(item, f"{where}[{index}]")
     elif not isinstance(value, _PLAIN):
-        raise CheckpointError(f"{where}: expected tensors, numbers, strings, lists or dicts (weights_only loading), "
-                              f"got {type(value).__name__}")  # fmt: skip
+        raise CheckpointError(
+            f"{where}: expected tensors, numbers, strings, lists or dicts (weights_only loading), "
+            f"got {type(value).__name__}"
+        )
 
 
 def _atomic_save(payload: Dict[str, Any], path: PathLike) -> Path:
@@ -96,8 +98,12 @@ def _atomic_save(payload: Dict[str, Any], path: PathLike) -> Path:
     return target
 
 
-def save_checkpoint(path: PathLike, net: FlowDriveNet, ema_state: Optional[Dict[str, Any]] = None,
-                    extra: Optional[Dict[str, Any]] = None) -> Path:  # fmt: skip
+def save_checkpoint(
+    path: PathLike,
+    net: FlowDriveNet,
+    ema_state: Optional[Dict[str, Any]] = None,
+    extra: Optional[Dict[str, Any]] = None,
+) -> Path:
     """Write ``net`` (config, normalization stats, state dict) plus optional EMA state and extras to ``path``
     atomically (temporary file in the same folder, then ``os.replace``). Returns the path."""
     payload: Dict[str, Any] = {
@@ -120,9 +126,10 @@ def _torch_load(path: PathLike, map_location: Any) -> Any:
     try:
         return torch.load(path, map_location=map_location, weights_only=True)
     except Exception as error:  # torch raises several types for foreign or unsafe files
-        raise CheckpointError(f"checkpoint {path}: not a torch weights file loadable with weights_only=True "
-                              f"({type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''})"
-                              ) from error  # fmt: skip
+        raise CheckpointError(
+            f"checkpoint {path}: not a torch weights file loadable with weights_only=True "
+            f"({type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''})"
+        ) from error
 
 
 def _names(names: Sequence[str], limit: int = 10) -> str:
@@ -134,9 +141,11 @@ def check_state_dict(state: Mapping[str, Any], net: nn.Module, where: str) -> No
     expected = net.state_dict()
     missing = [name for name in expected if name not in state]
     unexpected = [name for name in state if name not in expected]
-    shapes = [f"{name}: expected {tuple(expected[name].shape)}, got {tuple(state[name].shape)}"
-              for name in expected if name in state and isinstance(state[name], torch.Tensor)
-              and state[name].shape != expected[name].shape]  # fmt: skip
+    shapes = [
+        f"{name}: expected {tuple(expected[name].shape)}, got {tuple(state[name].shape)}"
+        for name in expected
+        if name in state and isinstance(state[name], torch.Tensor) and state[name].shape != expected[name].shape
+    ]
     not_tensors = [name for name in expected if name in state and not isinstance(state[name], torch.Tensor)]
     problems = []
     if missing:
@@ -148,8 +157,9 @@ def check_state_dict(state: Mapping[str, Any], net: nn.Module, where: str) -> No
     if not_tensors:
         problems.append(f"non-tensor values {_names(not_tensors)}")
     if problems:
-        raise CheckpointError(f"{where}: state_dict does not match the network built from its config: "
-                              + "; ".join(problems))  # fmt: skip
+        raise CheckpointError(
+            f"{where}: state_dict does not match the network built from its config: " + "; ".join(problems)
+        )
 
 
 def read_checkpoint(path: PathLike, map_location: Any = "cpu") -> CheckpointContents:
@@ -165,13 +175,17 @@ def read_checkpoint(path: PathLike, map_location: Any = "cpu") -> CheckpointCont
     if isinstance(payload, Mapping) and (
         OFFICIAL_ENCODER_KEY in payload or any(k in payload for k in OFFICIAL_DECODER_KEYS)
     ):
-        raise CheckpointError(f"checkpoint {path}: this is an official FlowDrive checkpoint (EMA shadow lists); "
-                              f"convert it with `flowdrive import-official {path} OUT.pt` or "
-                              f"flowdrive_planner.model.import_official_checkpoint()")  # fmt: skip
+        raise CheckpointError(
+            f"checkpoint {path}: this is an official FlowDrive checkpoint (EMA shadow lists); "
+            f"convert it with `flowdrive import-official {path} OUT.pt` or "
+            f"flowdrive_planner.model.import_official_checkpoint()"
+        )
     if not isinstance(payload, Mapping) or payload.get("format") != FORMAT_NAME:
         found = sorted(map(str, payload)) if isinstance(payload, Mapping) else type(payload).__name__
-        raise CheckpointError(f"checkpoint {path}: not a flowdrive checkpoint (expected a dict with "
-                              f"format={FORMAT_NAME!r}), found {found}")  # fmt: skip
+        raise CheckpointError(
+            f"checkpoint {path}: not a flowdrive checkpoint (expected a dict with "
+            f"format={FORMAT_NAME!r}), found {found}"
+        )
     version = payload.get("format_version")
     if not isinstance(version, int) or not 1 <= version <= FORMAT_VERSION:
         raise CheckpointError(f"checkpoint {path}: format_version expected 1..{FORMAT_VERSION}, got {version!r}")
@@ -209,17 +223,22 @@ def _shadow_list(payload: Mapping[str, Any], keys: Sequence[str], path: PathLike
             entry = payload[key]
             shadow = entry.get("shadow_params") if isinstance(entry, Mapping) else None
             if not isinstance(shadow, (list, tuple)):
-                raise CheckpointError(f"official checkpoint {path}: {key} expected an EMA state dict with a "
-                                      f"'shadow_params' list, got {type(entry).__name__}")  # fmt: skip
+                raise CheckpointError(
+                    f"official checkpoint {path}: {key} expected an EMA state dict with a "
+                    f"'shadow_params' list, got {type(entry).__name__}"
+                )
             return key, list(shadow)
-    raise CheckpointError(f"official checkpoint {path}: expected key {' or '.join(map(repr, keys))}, "
-                          f"found {sorted(map(str, payload))}")  # fmt: skip
+    raise CheckpointError(
+        f"official checkpoint {path}: expected key {' or '.join(map(repr, keys))}, found {sorted(map(str, payload))}"
+    )
 
 
 def _copy_shadow(target: List[Tuple[str, nn.Parameter]], shadow: List[Any], where: str) -> None:
     if len(shadow) != len(target):
-        raise CheckpointError(f"{where}: expected {len(target)} tensors in the official parameter order, got "
-                              f"{len(shadow)} (truncated or from a different architecture)")  # fmt: skip
+        raise CheckpointError(
+            f"{where}: expected {len(target)} tensors in the official parameter order, got "
+            f"{len(shadow)} (truncated or from a different architecture)"
+        )
     for index, ((name, parameter), value) in enumerate(zip(target, shadow)):
         if not isinstance(value, torch.Tensor) or value.shape != parameter.shape:
             got = tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__
@@ -229,8 +248,9 @@ def _copy_shadow(target: List[Tuple[str, nn.Parameter]], shadow: List[Any], wher
             parameter.copy_(value.to(parameter.dtype))
 
 
-def import_official_checkpoint(path: PathLike, config: Optional[ModelConfig] = None,
-                               stats: Optional[NormalizationStats] = None) -> FlowDriveNet:  # fmt: skip
+def import_official_checkpoint(
+    path: PathLike, config: Optional[ModelConfig] = None, stats: Optional[NormalizationStats] = None
+) -> FlowDriveNet:
     """Build a :class:`FlowDriveNet` from an official ``.pth`` (EMA weights), in eval mode.
 
     The positional shadow lists are checked (count and every shape against our registration order), copied, and
@@ -275,8 +295,16 @@ def export_official_checkpoint(path: PathLike, net: FlowDriveNet) -> Path:
         return values
 
     def ema(values: List[torch.Tensor]) -> Dict[str, Any]:
-        return {"decay": 0.9999, "min_decay": 0.0, "optimization_step": 0, "update_after_step": 0,
-                "use_ema_warmup": False, "inv_gamma": 1.0, "power": 0.99, "shadow_params": values}  # fmt: skip
+        return {
+            "decay": 0.9999,
+            "min_decay": 0.0,
+            "optimization_step": 0,
+            "update_after_step": 0,
+            "use_ema_warmup": False,
+            "inv_gamma": 1.0,
+            "power": 0.99,
+            "shadow_params": values,
+        }
 
     payload = {
         OFFICIAL_ENCODER_KEY: ema(shadow(_official_parameters(net.encoder))),

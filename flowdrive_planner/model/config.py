@@ -50,16 +50,31 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         positive_ints = (
-            "hidden_dim", "num_heads", "encoder_depth", "decoder_depth", "mixer_token_dim", "mixer_channel_dim",
-            "time_frequency_dim", "horizon", "action_dim", "num_agents", "history", "num_static", "num_lanes",
+            "hidden_dim",
+            "num_heads",
+            "encoder_depth",
+            "decoder_depth",
+            "mixer_token_dim",
+            "mixer_channel_dim",
+            "time_frequency_dim",
+            "horizon",
+            "action_dim",
+            "num_agents",
+            "history",
+            "num_static",
+            "num_lanes",
             "lane_points",
-        )  # fmt: skip
+        )
         for name in positive_ints:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"ModelConfig.{name}: expected a positive int, got {value!r}")
-        for name in ("decoder_sees_ego_kinematics", "adaln_zero_init", "cross_attention_residual",
-                     "first_token_always_valid"):  # fmt: skip
+        for name in (
+            "decoder_sees_ego_kinematics",
+            "adaln_zero_init",
+            "cross_attention_residual",
+            "first_token_always_valid",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"ModelConfig.{name}: expected a bool, got {getattr(self, name)!r}")
         for name in ("mlp_ratio", "time_scale"):

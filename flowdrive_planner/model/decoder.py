@@ -85,8 +85,9 @@ class DiTBlock(nn.Module):
         x = x + attended if self.residual_cross else attended
         return x + self.mlp2(self.norm4(x))
 
-    def forward(self, x: torch.Tensor, condition: torch.Tensor, kv: KeyValue, allowed: torch.Tensor,
-                repeats: int) -> torch.Tensor:  # fmt: skip
+    def forward(
+        self, x: torch.Tensor, condition: torch.Tensor, kv: KeyValue, allowed: torch.Tensor, repeats: int
+    ) -> torch.Tensor:
         """``x [S * R, L, D]``, ``condition [S * R, D]``; ``kv``/``allowed`` at scene batch ``S``; the R
         candidates of a scene (consecutive rows) share one attention call with R * L queries."""
         x = self._self_part(x, condition)
@@ -95,8 +96,9 @@ class DiTBlock(nn.Module):
         attended = self.cross_attn.attend(q, kv[0], kv[1], allowed).reshape(b, length, d)
         return self._cross_part(x, attended)
 
-    def forward_uncached(self, x: torch.Tensor, condition: torch.Tensor, tokens: torch.Tensor,
-                         allowed: torch.Tensor) -> torch.Tensor:  # fmt: skip
+    def forward_uncached(
+        self, x: torch.Tensor, condition: torch.Tensor, tokens: torch.Tensor, allowed: torch.Tensor
+    ) -> torch.Tensor:
         """Reference path: ``x [B, L, D]`` attends to ``tokens [B, N, D]`` (keys/values recomputed)."""
         x = self._self_part(x, condition)
         return self._cross_part(x, self.cross_attn(self.norm3(x), tokens, allowed))
@@ -151,8 +153,9 @@ class TrajectoryDecoder(nn.Module):
         """``self.blocks`` with their type."""
         return [cast(DiTBlock, block) for block in self.blocks]
 
-    def prepare(self, tokens: torch.Tensor, padding: torch.Tensor,
-                ego_kinematics: Optional[torch.Tensor] = None) -> DecoderCache:  # fmt: skip
+    def prepare(
+        self, tokens: torch.Tensor, padding: torch.Tensor, ego_kinematics: Optional[torch.Tensor] = None
+    ) -> DecoderCache:
         """The per-scene cache from ``tokens [S, N, D]``, ``padding [S, N]`` and normalized ego
         ``(vx, vy, ax, ay) [S, 4]`` (read only with ``decoder_sees_ego_kinematics``)."""
         pooled = masked_mean(tokens, padding)
@@ -176,8 +179,14 @@ class TrajectoryDecoder(nn.Module):
             x = block(x, condition, kv, cache.allowed, repeats)
         return self.final_layer(x, time_embedding)
 
-    def forward_uncached(self, sample: torch.Tensor, time: torch.Tensor, tokens: torch.Tensor, padding: torch.Tensor,
-                         ego_kinematics: Optional[torch.Tensor] = None) -> torch.Tensor:  # fmt: skip
+    def forward_uncached(
+        self,
+        sample: torch.Tensor,
+        time: torch.Tensor,
+        tokens: torch.Tensor,
+        padding: torch.Tensor,
+        ego_kinematics: Optional[torch.Tensor] = None,
+    ) -> torch.Tensor:
         """Reference path at full batch: ``tokens [B, N, D]``, ``padding [B, N]`` per row of ``sample``."""
         x, time_embedding = self._embed(sample, time)
         condition = time_embedding + masked_mean(tokens, padding)

@@ -80,8 +80,9 @@ class EMA:
         if params.keys() != self.shadow.keys():
             missing = sorted(self.shadow.keys() - params.keys())
             unexpected = sorted(params.keys() - self.shadow.keys())
-            raise ValueError(f"EMA: module parameters do not match the shadow: missing {missing}, "
-                             f"unexpected {unexpected}")  # fmt: skip
+            raise ValueError(
+                f"EMA: module parameters do not match the shadow: missing {missing}, unexpected {unexpected}"
+            )
         for name, p in params.items():
             if p.shape != self.shadow[name].shape:
                 raise ValueError(
@@ -160,8 +161,10 @@ class EMA:
             raise ValueError(f"EMA.load_state_dict: shadow keys differ: missing {missing}, unexpected {unexpected}")
         for name, value in shadow.items():
             if value.shape != self.shadow[name].shape:
-                raise ValueError(f"EMA.load_state_dict: shadow {name}: expected shape "
-                                 f"{list(self.shadow[name].shape)}, got {list(value.shape)}")  # fmt: skip
+                raise ValueError(
+                    f"EMA.load_state_dict: shadow {name}: expected shape "
+                    f"{list(self.shadow[name].shape)}, got {list(value.shape)}"
+                )
         if state["schedule"] not in ("warmup", "constant"):
             raise ValueError(
                 f"EMA.load_state_dict: schedule: expected 'warmup' or 'constant', got {state['schedule']!r}"

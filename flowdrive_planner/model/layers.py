@@ -20,8 +20,9 @@ __all__ = ["DropPath", "Mlp", "MultiheadAttention", "allowed_keys", "modulate", 
 class Mlp(nn.Module):
     """Two Linear layers with exact GELU and dropout after each: ``[..., in] -> [..., out]``."""
 
-    def __init__(self, in_features: int, hidden_features: int, out_features: Optional[int] = None,
-                 dropout: float = 0.0) -> None:  # fmt: skip
+    def __init__(
+        self, in_features: int, hidden_features: int, out_features: Optional[int] = None, dropout: float = 0.0
+    ) -> None:
         super().__init__()
         self.fc1 = nn.Linear(in_features, hidden_features)
         self.act = nn.GELU()
@@ -91,8 +92,9 @@ class MultiheadAttention(nn.Module):
         kv = self._heads(F.linear(x, self.in_proj_weight[d:], self.in_proj_bias[d:]), 2)
         return kv[0].contiguous(), kv[1].contiguous()
 
-    def attend(self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor,
-               allowed: Optional[torch.Tensor] = None) -> torch.Tensor:  # fmt: skip
+    def attend(
+        self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, allowed: Optional[torch.Tensor] = None
+    ) -> torch.Tensor:
         """Heads ``[B, H, T, d]`` x ``[B, H, N, d]`` -> output ``[B, T, D]`` (after ``out_proj``)."""
         out = F.scaled_dot_product_attention(
             q, k, v, attn_mask=allowed, dropout_p=self.dropout if self.training else 0.0
@@ -105,8 +107,9 @@ class MultiheadAttention(nn.Module):
         q, k, v = self._heads(F.linear(x, self.in_proj_weight, self.in_proj_bias), 3).unbind(0)
         return self.attend(q, k, v)
 
-    def forward(self, query: torch.Tensor, key_value: torch.Tensor,
-                allowed: Optional[torch.Tensor] = None) -> torch.Tensor:  # fmt: skip
+    def forward(
+        self, query: torch.Tensor, key_value: torch.Tensor, allowed: Optional[torch.Tensor] = None
+    ) -> torch.Tensor:
         """Attention of ``query [B, T, D]`` over ``key_value [B, N, D]`` (keys = values, as everywhere here)."""
         k, v = self.project_key_value(key_value)
         return self.attend(self.project_query(query), k, v, allowed)

@@ -60,12 +60,16 @@ class FlowDriveNet(nn.Module):
         for name, sizes in expected.items():
             got = tuple(getattr(features, name).shape[1 : 1 + len(sizes)])
             if got != sizes:
-                raise ValueError(f"FlowDriveNet.encode: features.{name} expected leading sizes {list(sizes)} after "
-                                 f"the batch (from ModelConfig), got {list(got)}")  # fmt: skip
+                raise ValueError(
+                    f"FlowDriveNet.encode: features.{name} expected leading sizes {list(sizes)} after "
+                    f"the batch (from ModelConfig), got {list(got)}"
+                )
         route = features.lanes_is_route
         if route.numel() and bool(((route != 0) & (route != 1)).any()):
-            raise ValueError(f"FlowDriveNet.encode: features.lanes_is_route expected values in {{0, 1}}, got "
-                             f"{sorted(set(route.unique().tolist()))}")  # fmt: skip
+            raise ValueError(
+                f"FlowDriveNet.encode: features.lanes_is_route expected values in {{0, 1}}, got "
+                f"{sorted(set(route.unique().tolist()))}"
+            )
 
     def encode(self, features: FlowDriveFeatures) -> SceneContext:
         """Raw features (batched ``[B, ...]`` or one unbatched sample -> ``B = 1``) -> :class:`SceneContext`.
@@ -88,8 +92,10 @@ class FlowDriveNet(nn.Module):
         if t.dim() == 0:
             t = t.expand(batch)
         if t.shape != (batch,) or not t.dtype.is_floating_point:
-            raise ValueError(f"FlowDriveNet.velocity: t expected a float tensor of shape [{batch}] (or a scalar), "
-                             f"got {t.dtype} {list(t.shape)}")  # fmt: skip
+            raise ValueError(
+                f"FlowDriveNet.velocity: t expected a float tensor of shape [{batch}] (or a scalar), "
+                f"got {t.dtype} {list(t.shape)}"
+            )
         # multiply in t's own precision (float32 t = k / 2000 then rounds back to the integer k), then float32
         return (t * self.config.time_scale).to(torch.float32)
 
@@ -97,8 +103,10 @@ class FlowDriveNet(nn.Module):
         expected = [context.batch_size, self.config.horizon, self.config.action_dim]
         if not isinstance(x_t, torch.Tensor) or list(x_t.shape) != expected:
             shape = list(x_t.shape) if isinstance(x_t, torch.Tensor) else type(x_t).__name__
-            raise ValueError(f"FlowDriveNet.velocity: x_t expected shape {expected} (context batch "
-                             f"{context.batch_size}), got {shape}")  # fmt: skip
+            raise ValueError(
+                f"FlowDriveNet.velocity: x_t expected shape {expected} (context batch "
+                f"{context.batch_size}), got {shape}"
+            )
 
     def velocity(self, x_t: torch.Tensor, t: Union[torch.Tensor, float], context: SceneContext) -> torch.Tensor:
         """Flow velocity (data - noise) at ``x_t [B, T, 4]`` (normalized future), flow time ``t [B]`` in [0, 1].
@@ -111,8 +119,9 @@ class FlowDriveNet(nn.Module):
         time = self._scaled_time(t, x_t.shape[0], x_t)
         return self.decoder(sample, time, context.cache, context.repeats)[:, 1:]
 
-    def velocity_uncached(self, x_t: torch.Tensor, t: Union[torch.Tensor, float],
-                          context: SceneContext) -> torch.Tensor:  # fmt: skip
+    def velocity_uncached(
+        self, x_t: torch.Tensor, t: Union[torch.Tensor, float], context: SceneContext
+    ) -> torch.Tensor:
         """Same as :meth:`velocity` but recomputing keys/values and the pooled context per row (reference path,
         the official way; used to test the cache)."""
         self._check_sample(x_t, context)

@@ -54,12 +54,17 @@ __all__ = [
 
 LOG = logging.getLogger(__name__)
 
-_AGENT_TYPES = {TrackedObjectType.VEHICLE: AgentType.VEHICLE, TrackedObjectType.PEDESTRIAN: AgentType.PEDESTRIAN,
-                TrackedObjectType.BICYCLE: AgentType.BICYCLE}  # fmt: skip
-_STATIC_TYPES = {TrackedObjectType.CZONE_SIGN: StaticObjectType.CZONE_SIGN,
-                 TrackedObjectType.BARRIER: StaticObjectType.BARRIER,
-                 TrackedObjectType.TRAFFIC_CONE: StaticObjectType.TRAFFIC_CONE,
-                 TrackedObjectType.GENERIC_OBJECT: StaticObjectType.GENERIC_OBJECT}  # fmt: skip
+_AGENT_TYPES = {
+    TrackedObjectType.VEHICLE: AgentType.VEHICLE,
+    TrackedObjectType.PEDESTRIAN: AgentType.PEDESTRIAN,
+    TrackedObjectType.BICYCLE: AgentType.BICYCLE,
+}
+_STATIC_TYPES = {
+    TrackedObjectType.CZONE_SIGN: StaticObjectType.CZONE_SIGN,
+    TrackedObjectType.BARRIER: StaticObjectType.BARRIER,
+    TrackedObjectType.TRAFFIC_CONE: StaticObjectType.TRAFFIC_CONE,
+    TrackedObjectType.GENERIC_OBJECT: StaticObjectType.GENERIC_OBJECT,
+}
 
 
 @dataclass(frozen=True)
@@ -294,8 +299,9 @@ class SceneConverter:
         view = self.maps.map_view(map_api, float(pose[0]), float(pose[1]))
         route = self.route(route_roadblock_ids, pose, view)
         lights = traffic_lights_from_data(traffic_light_data, config.keep_yellow_lights)
-        return Scene(ego=ego, agents=agents, static_objects=statics, map=view, traffic_lights=lights,
-                     route_roadblock_ids=route)  # fmt: skip
+        return Scene(
+            ego=ego, agents=agents, static_objects=statics, map=view, traffic_lights=lights, route_roadblock_ids=route
+        )
 
     def route(self, route_roadblock_ids: Sequence[str], pose: np.ndarray, view: Any = None) -> Tuple[str, ...]:
         """The repaired route for ego at ``pose``: computed once per route, again when ego is off it."""

@@ -37,8 +37,10 @@ LOG = logging.getLogger(__name__)
 def _flow_drive_model(pl_module: pl.LightningModule) -> FlowDriveModel:
     model = getattr(pl_module, "model", None)
     if not isinstance(model, FlowDriveModel):
-        raise ValueError(f"FlowDriveEMACallback: expected a LightningModule whose .model is a FlowDriveModel "
-                         f"(model=flow_drive_model), got {type(model).__name__}")  # fmt: skip
+        raise ValueError(
+            f"FlowDriveEMACallback: expected a LightningModule whose .model is a FlowDriveModel "
+            f"(model=flow_drive_model), got {type(model).__name__}"
+        )
     return model
 
 
@@ -59,14 +61,21 @@ class FlowDriveEMACallback(pl.Callback):
         evaluate_with_ema: run validation with the EMA weights.
     """
 
-    def __init__(self, max_decay: float = 0.9999, min_decay: float = 0.0, schedule: EMASchedule = "warmup",
-                 evaluate_with_ema: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        max_decay: float = 0.9999,
+        min_decay: float = 0.0,
+        schedule: EMASchedule = "warmup",
+        evaluate_with_ema: bool = True,
+    ) -> None:
         super().__init__()
         if schedule not in ("warmup", "constant"):
             raise ValueError(f"FlowDriveEMACallback.schedule: expected 'warmup' or 'constant', got {schedule!r}")
         if not 0.0 <= float(min_decay) <= float(max_decay) <= 1.0:
-            raise ValueError(f"FlowDriveEMACallback: expected 0 <= min_decay <= max_decay <= 1, got min_decay="
-                             f"{min_decay!r}, max_decay={max_decay!r}")  # fmt: skip
+            raise ValueError(
+                f"FlowDriveEMACallback: expected 0 <= min_decay <= max_decay <= 1, got min_decay="
+                f"{min_decay!r}, max_decay={max_decay!r}"
+            )
         self.max_decay = float(max_decay)
         self.min_decay = float(min_decay)
         self.schedule: EMASchedule = schedule
@@ -87,8 +96,9 @@ class FlowDriveEMACallback(pl.Callback):
             # Defensive: an EMA first built under inference mode (validation in some Lightning versions) would hold
             # inference tensors that can never be updated in place. (Lightning 2.6's sanity check does not hit it.)
             with torch.inference_mode(False):
-                model.attach_ema(EMA(model.net, max_decay=self.max_decay, min_decay=self.min_decay,
-                                     schedule=self.schedule))  # fmt: skip
+                model.attach_ema(
+                    EMA(model.net, max_decay=self.max_decay, min_decay=self.min_decay, schedule=self.schedule)
+                )
         assert model.ema is not None
         return model.ema
 
@@ -104,8 +114,12 @@ class FlowDriveEMACallback(pl.Callback):
 
         for optimizer in trainer.optimizers:
             self._hooks.append(optimizer.register_step_post_hook(update))
-        LOG.info("FlowDriveEMACallback: EMA (%s, max decay %g) after %d updates", self.schedule, self.max_decay,
-                 ema.num_updates)  # fmt: skip
+        LOG.info(
+            "FlowDriveEMACallback: EMA (%s, max decay %g) after %d updates",
+            self.schedule,
+            self.max_decay,
+            ema.num_updates,
+        )
 
     def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
         """Unhook the optimizers."""
@@ -135,8 +149,9 @@ class FlowDriveEMACallback(pl.Callback):
                 p.copy_(self._swapped[name])
         self._swapped = None
 
-    def on_save_checkpoint(self, trainer: pl.Trainer, pl_module: pl.LightningModule,
-                           checkpoint: Dict[str, Any]) -> None:  # fmt: skip
+    def on_save_checkpoint(
+        self, trainer: pl.Trainer, pl_module: pl.LightningModule, checkpoint: Dict[str, Any]
+    ) -> None:
         """A checkpoint written during validation stores the trained weights, not the swapped-in EMA ones."""
         if self._swapped is None or not isinstance(checkpoint.get("state_dict"), dict):
             return None

@@ -67,8 +67,9 @@ class FlowMatchingObjective(AbstractObjective):
         augmentation: Optional[Mapping[str, Any]] = None,
     ) -> None:
         if time_sampling not in _TIME_SAMPLING:
-            raise ValueError(f"FlowMatchingObjective.time_sampling: expected one of {_TIME_SAMPLING}, "
-                             f"got {time_sampling!r}")  # fmt: skip
+            raise ValueError(
+                f"FlowMatchingObjective.time_sampling: expected one of {_TIME_SAMPLING}, got {time_sampling!r}"
+            )
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"FlowMatchingObjective.seed: expected an int, got {seed!r}")
         values = known_fields(AugmentationConfig, dict(augmentation or {}))
@@ -143,8 +144,10 @@ class FlowMatchingObjective(AbstractObjective):
         features, net = flow_input.features, flow_input.net
         if not isinstance(future, torch.Tensor) or future.dim() != 3 or future.shape[0] != features.batch_size:
             shape = list(future.shape) if isinstance(future, torch.Tensor) else type(future).__name__
-            raise ValueError(f"FlowMatchingObjective: target {TRAJECTORY_KEY!r} expected shape "
-                             f"[{features.batch_size}, T, 3], got {shape}")  # fmt: skip
+            raise ValueError(
+                f"FlowMatchingObjective: target {TRAJECTORY_KEY!r} expected shape "
+                f"[{features.batch_size}, T, 3], got {shape}"
+            )
         future = future.to(device=features.device, dtype=features.ego_current_state.dtype)
         context = flow_input.context
         if flow_input.training:
@@ -153,15 +156,25 @@ class FlowMatchingObjective(AbstractObjective):
         x_data = net.state_normalizer.normalize(future_to_state(future))
         if context is None:
             context = net.encode(features)
-        return flow_matching_terms(net, context, x_data, generator, self._time_sampling,  # type: ignore[arg-type]
-                                   net.config.time_scale, noise, t)  # fmt: skip
+        return flow_matching_terms(
+            net,
+            context,
+            x_data,
+            generator,
+            self._time_sampling,  # type: ignore[arg-type]
+            net.config.time_scale,
+            noise,
+            t,
+        )
 
     def compute(self, predictions: FeaturesType, targets: TargetsType, scenarios: ScenarioListType) -> torch.Tensor:
         """Inherited: ``weight`` x the flow-matching loss of the batch (scalar)."""
         flow_input = predictions.get(FLOW_INPUT_KEY)
         if not isinstance(flow_input, FlowDriveFlowInput):
-            raise ValueError(f"FlowMatchingObjective: expected a FlowDriveFlowInput prediction under "
-                             f"{FLOW_INPUT_KEY!r} (model=flow_drive_model), got {sorted(predictions)}")  # fmt: skip
+            raise ValueError(
+                f"FlowMatchingObjective: expected a FlowDriveFlowInput prediction under "
+                f"{FLOW_INPUT_KEY!r} (model=flow_drive_model), got {sorted(predictions)}"
+            )
         target = cast(Trajectory, targets[TRAJECTORY_KEY])
         future = torch.as_tensor(target.data)
         scenarios = list(scenarios or [])

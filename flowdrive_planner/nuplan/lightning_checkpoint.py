@@ -77,8 +77,9 @@ def parse_model_extra_state(state: Any, where: str) -> Tuple[ModelConfig, Normal
     """
     if not isinstance(state, Mapping) or state.get("format") != EXTRA_STATE_FORMAT:
         found = sorted(map(str, state)) if isinstance(state, Mapping) else type(state).__name__
-        raise CheckpointError(f"{where}: expected the FlowDrive model's extra state (format "
-                              f"{EXTRA_STATE_FORMAT!r}), found {found}")  # fmt: skip
+        raise CheckpointError(
+            f"{where}: expected the FlowDrive model's extra state (format {EXTRA_STATE_FORMAT!r}), found {found}"
+        )
     version = state.get("format_version")
     if not isinstance(version, int) or not 1 <= version <= EXTRA_STATE_VERSION:
         raise CheckpointError(f"{where}: format_version expected 1..{EXTRA_STATE_VERSION}, got {version!r}")
@@ -115,13 +116,20 @@ def _load(path: Path, map_location: Any, trusted: bool) -> Any:
 
 
 def _extra_state_key(state_dict: Mapping[str, Any], where: str) -> str:
-    keys = [key for key, value in state_dict.items() if key.endswith(_EXTRA_STATE_SUFFIX) and isinstance(value, Mapping)
-            and value.get("format") == EXTRA_STATE_FORMAT]  # fmt: skip
+    keys = [
+        key
+        for key, value in state_dict.items()
+        if key.endswith(_EXTRA_STATE_SUFFIX)
+        and isinstance(value, Mapping)
+        and value.get("format") == EXTRA_STATE_FORMAT
+    ]
     if len(keys) != 1:
         problem = "no" if not keys else f"{len(keys)} ({keys})"
-        raise CheckpointError(f"{where}: expected one FlowDrive model extra state (a '..._extra_state' entry of "
-                              f"format {EXTRA_STATE_FORMAT!r}, e.g. 'model._extra_state') in the state_dict, found "
-                              f"{problem}; was it trained with model=flow_drive_model?")  # fmt: skip
+        raise CheckpointError(
+            f"{where}: expected one FlowDrive model extra state (a '..._extra_state' entry of "
+            f"format {EXTRA_STATE_FORMAT!r}, e.g. 'model._extra_state') in the state_dict, found "
+            f"{problem}; was it trained with model=flow_drive_model?"
+        )
     return keys[0]
 
 
@@ -174,8 +182,9 @@ def _network(payload: Any, source: Path, use_ema: bool) -> FlowDriveNet:
     return network_from_lightning_state(payload["state_dict"], where, use_ema)
 
 
-def convert_lightning_checkpoint(source: PathLike, target: PathLike, use_ema: bool = True,
-                                 trusted: bool = False) -> Path:  # fmt: skip
+def convert_lightning_checkpoint(
+    source: PathLike, target: PathLike, use_ema: bool = True, trusted: bool = False
+) -> Path:
     """Write the network of a Lightning checkpoint as a plain FlowDrive checkpoint (``checkpoint_format:
     flowdrive``, :func:`~flowdrive_planner.model.checkpoint.save_checkpoint`); returns ``target``.
 

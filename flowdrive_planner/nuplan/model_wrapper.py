@@ -59,8 +59,13 @@ TRAJECTORY_KEY = EgoTrajectoryTargetBuilder.get_feature_unique_name()  # "trajec
 FLOW_INPUT_KEY = "flow_drive_flow_input"
 _STEP_S = 0.1  # [s] between target poses (the features' and the network's 10 Hz)
 # ModelConfig field <- FeatureConfig field: the feature layout the network is built for
-_LAYOUT = {"num_agents": "num_agents", "history": "history_frames", "num_static": "num_static",
-           "num_lanes": "num_lanes", "lane_points": "lane_points"}  # fmt: skip
+_LAYOUT = {
+    "num_agents": "num_agents",
+    "history": "history_frames",
+    "num_static": "num_static",
+    "num_lanes": "num_lanes",
+    "lane_points": "lane_points",
+}
 
 
 @dataclass
@@ -104,17 +109,22 @@ class FlowDriveFlowInput(AbstractModelFeature):
 
 
 def _check_layout(config: ModelConfig, features: FeatureConfig) -> None:
-    wrong = [f"network.{net}={getattr(config, net)} vs features.{feature}={getattr(features, feature)}"
-             for net, feature in _LAYOUT.items() if getattr(config, net) != getattr(features, feature)]  # fmt: skip
+    wrong = [
+        f"network.{net}={getattr(config, net)} vs features.{feature}={getattr(features, feature)}"
+        for net, feature in _LAYOUT.items()
+        if getattr(config, net) != getattr(features, feature)
+    ]
     if wrong:
         raise ValueError(f"FlowDriveModel: the network and the feature builder expect different layouts: {wrong}")
 
 
 def _check_sampling(sampling: TrajectorySampling, config: ModelConfig) -> None:
     if sampling.num_poses != config.horizon or not math.isclose(float(sampling.interval_length), _STEP_S):
-        raise ValueError(f"FlowDriveModel.future_trajectory_sampling: expected num_poses={config.horizon} (the "
-                         f"network's horizon) at interval_length={_STEP_S} s, got num_poses={sampling.num_poses}, "
-                         f"interval_length={sampling.interval_length}")  # fmt: skip
+        raise ValueError(
+            f"FlowDriveModel.future_trajectory_sampling: expected num_poses={config.horizon} (the "
+            f"network's horizon) at interval_length={_STEP_S} s, got num_poses={sampling.num_poses}, "
+            f"interval_length={sampling.interval_length}"
+        )
 
 
 class FlowDriveModel(TorchModuleWrapper):
@@ -194,8 +204,10 @@ class FlowDriveModel(TorchModuleWrapper):
         if config != self.net.config:
             ours, theirs = self.net.config.to_dict(), config.to_dict()
             differing = {key: (theirs[key], ours[key]) for key in ours if ours[key] != theirs[key]}
-            raise ValueError(f"FlowDriveModel: the checkpoint's network config differs from this model's "
-                             f"(field: (checkpoint, model)): {differing}")  # fmt: skip
+            raise ValueError(
+                f"FlowDriveModel: the checkpoint's network config differs from this model's "
+                f"(field: (checkpoint, model)): {differing}"
+            )
         if stats.to_dict() != self.net.stats.to_dict():
             raise ValueError("FlowDriveModel: the checkpoint's normalization statistics differ from this model's")
         if ema_state is None:
@@ -210,8 +222,10 @@ class FlowDriveModel(TorchModuleWrapper):
         feature = features.get(FEATURE_KEY) if isinstance(features, Mapping) else None
         if not isinstance(feature, FlowDriveModelFeature):
             found = sorted(features) if isinstance(features, Mapping) else type(features).__name__
-            raise ValueError(f"FlowDriveModel.forward: expected a {FlowDriveModelFeature.__name__} under "
-                             f"{FEATURE_KEY!r}, got {found}")  # fmt: skip
+            raise ValueError(
+                f"FlowDriveModel.forward: expected a {FlowDriveModelFeature.__name__} under "
+                f"{FEATURE_KEY!r}, got {found}"
+            )
         return feature.to_features().batched()
 
     def sample(self, context: SceneContext) -> torch.Tensor:
@@ -219,9 +233,18 @@ class FlowDriveModel(TorchModuleWrapper):
         generator = torch.Generator().manual_seed(self.sampling_seed)
         config, steps = self.net.config, self.sampling.num_steps
         schedule = cast(ScheduleName, self.sampling.schedule)
-        normalized = sample_candidates(self.net, context, 1, generator, "independent", steps, schedule,
-                                       horizon=config.horizon, action_dim=config.action_dim,
-                                       time_scale=config.time_scale)[:, 0]  # fmt: skip
+        normalized = sample_candidates(
+            self.net,
+            context,
+            1,
+            generator,
+            "independent",
+            steps,
+            schedule,
+            horizon=config.horizon,
+            action_dim=config.action_dim,
+            time_scale=config.time_scale,
+        )[:, 0]
         return decode_candidates(normalized, self.net.state_normalizer)
 
     def forward(self, features: FeaturesType) -> TargetsType:
@@ -235,5 +258,7 @@ class FlowDriveModel(TorchModuleWrapper):
                     predictions[TRAJECTORY_KEY] = Trajectory(data=self.sample(self.net.encode(batch)))
             return predictions
         context = self.net.encode(batch)
-        return {TRAJECTORY_KEY: Trajectory(data=self.sample(context)),
-                FLOW_INPUT_KEY: FlowDriveFlowInput(batch, self.net, training=False, context=context)}  # fmt: skip
+        return {
+            TRAJECTORY_KEY: Trajectory(data=self.sample(context)),
+            FLOW_INPUT_KEY: FlowDriveFlowInput(batch, self.net, training=False, context=context),
+        }

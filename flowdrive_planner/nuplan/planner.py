@@ -74,8 +74,10 @@ def load_network(
     """
     if checkpoint_path is None and random_weights_seed is None:
         if checkpoint_format != "flowdrive":
-            raise ValueError(f"FlowDrivePlanner: checkpoint_path is null but checkpoint_format is "
-                             f"{checkpoint_format!r}; give the checkpoint's path")  # fmt: skip
+            raise ValueError(
+                f"FlowDrivePlanner: checkpoint_path is null but checkpoint_format is "
+                f"{checkpoint_format!r}; give the checkpoint's path"
+            )
         from flowdrive_planner.weights import embedded_checkpoint
 
         checkpoint_path = str(embedded_checkpoint())
@@ -182,8 +184,10 @@ class FlowDrivePlanner(AbstractPlanner):
         if not (isinstance(output_horizon_s, (int, float)) and math.isfinite(output_horizon_s)) or (
             output_horizon_s < plan_horizon_s - 1e-9
         ):
-            raise ValueError(f"FlowDrivePlanner.output_horizon_s: expected a number >= the plan horizon "
-                             f"{plan_horizon_s:g} s, got {output_horizon_s!r}")  # fmt: skip
+            raise ValueError(
+                f"FlowDrivePlanner.output_horizon_s: expected a number >= the plan horizon "
+                f"{plan_horizon_s:g} s, got {output_horizon_s!r}"
+            )
         self._conversion_config = ConversionConfig.from_dict(conversion)
         self._feature_config = FeatureConfig(**dict(features or {}))
         self._checkpoint_path = None if checkpoint_path is None else str(checkpoint_path)
@@ -272,8 +276,12 @@ class FlowDrivePlanner(AbstractPlanner):
             poses, times_s, fallback = plan.poses, plan.times_s, plan.fallback
             trajectory = self._trajectory(poses, times_s, ego_state)
         except Exception as error:  # never let a failure escape into the simulation: brake instead
-            LOG.warning("FlowDrivePlanner step %s failed (%s: %s); returning a brake plan",
-                        getattr(current_input.iteration, "index", "?"), type(error).__name__, error)  # fmt: skip
+            LOG.warning(
+                "FlowDrivePlanner step %s failed (%s: %s); returning a brake plan",
+                getattr(current_input.iteration, "index", "?"),
+                type(error).__name__,
+                error,
+            )
             trajectory = self._brake_trajectory(ego_state)
             fallback = True
         end = time.perf_counter()

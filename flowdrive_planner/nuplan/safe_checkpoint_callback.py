@@ -31,8 +31,9 @@ LOG = logging.getLogger(__name__)
 class SafeCheckpointCallback(pl.Callback):
     """Rewrites each checkpoint so that it loads with ``weights_only=True`` (module docstring)."""
 
-    def on_save_checkpoint(self, trainer: pl.Trainer, pl_module: pl.LightningModule,
-                           checkpoint: Dict[str, Any]) -> None:  # fmt: skip
+    def on_save_checkpoint(
+        self, trainer: pl.Trainer, pl_module: pl.LightningModule, checkpoint: Dict[str, Any]
+    ) -> None:
         """Sanitize ``checkpoint`` in place."""
         dropped = sanitize_lightning_checkpoint(checkpoint)
         if dropped:

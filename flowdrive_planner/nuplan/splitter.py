@@ -38,14 +38,16 @@ class FractionSplitter(AbstractSplitter):
         seed: seed of the hash ranking.
     """
 
-    def __init__(self, val_fraction: float = 0.2, test_fraction: float = 0.0, key: str = "log_name",
-                 seed: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self, val_fraction: float = 0.2, test_fraction: float = 0.0, key: str = "log_name", seed: int = 0
+    ) -> None:
         for name, value in (("val_fraction", val_fraction), ("test_fraction", test_fraction)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
                 raise ValueError(f"FractionSplitter.{name}: expected a fraction in [0, 1), got {value!r}")
         if val_fraction + test_fraction >= 1.0:
-            raise ValueError(f"FractionSplitter: expected val_fraction + test_fraction < 1, got "
-                             f"{val_fraction} + {test_fraction}")  # fmt: skip
+            raise ValueError(
+                f"FractionSplitter: expected val_fraction + test_fraction < 1, got {val_fraction} + {test_fraction}"
+            )
         if key not in _KEYS:
             raise ValueError(f"FractionSplitter.key: expected one of {_KEYS}, got {key!r}")
         self.val_fraction = float(val_fraction)

@@ -33,9 +33,14 @@ def extend_constant_velocity(poses: np.ndarray, times_s: np.ndarray, total_steps
     speed = float(np.linalg.norm(poses[-1, :2] - poses[-2, :2])) / dt
     offsets = np.arange(1, total_steps - steps + 1) * dt
     heading = poses[-1, 2]
-    extra = np.stack([poses[-1, 0] + speed * offsets * math.cos(heading),
-                      poses[-1, 1] + speed * offsets * math.sin(heading),
-                      np.full_like(offsets, heading)], axis=-1)  # fmt: skip
+    extra = np.stack(
+        [
+            poses[-1, 0] + speed * offsets * math.cos(heading),
+            poses[-1, 1] + speed * offsets * math.sin(heading),
+            np.full_like(offsets, heading),
+        ],
+        axis=-1,
+    )
     return np.concatenate([poses, extra]), np.concatenate([times_s, times_s[-1] + offsets])
 
 
@@ -52,16 +57,19 @@ def plan_to_ego_states(
     poses = np.asarray(poses, dtype=np.float64)
     times_s = np.asarray(times_s, dtype=np.float64)
     if poses.ndim != 2 or poses.shape[1] != 3 or poses.shape[0] < 2 or times_s.shape != (poses.shape[0],):
-        raise ValueError(f"plan_to_ego_states: expected poses [N >= 2, 3] and times [N], got "
-                         f"{list(poses.shape)} and {list(times_s.shape)}")  # fmt: skip
+        raise ValueError(
+            f"plan_to_ego_states: expected poses [N >= 2, 3] and times [N], got "
+            f"{list(poses.shape)} and {list(times_s.shape)}"
+        )
     if not np.all(np.isfinite(poses)) or not np.all(np.diff(times_s) > 0):
         raise ValueError("plan_to_ego_states: expected finite poses and strictly increasing times")
     vehicle = current.car_footprint.vehicle_parameters
     heading_now = current.rear_axle.heading
     body_velocity = current.dynamic_car_state.rear_axle_velocity_2d
     cos_now, sin_now = math.cos(heading_now), math.sin(heading_now)
-    velocity_now = np.array([cos_now * body_velocity.x - sin_now * body_velocity.y,
-                             sin_now * body_velocity.x + cos_now * body_velocity.y])  # fmt: skip
+    velocity_now = np.array(
+        [cos_now * body_velocity.x - sin_now * body_velocity.y, sin_now * body_velocity.x + cos_now * body_velocity.y]
+    )
     velocity = np.gradient(poses[:, :2], times_s, axis=0)
     velocity[0] = velocity_now
     acceleration = np.gradient(velocity, times_s, axis=0)
@@ -70,8 +78,9 @@ def plan_to_ego_states(
     yaw_acceleration = np.gradient(yaw_rate, times_s)
     cos, sin = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     body_v = np.stack([cos * velocity[:, 0] + sin * velocity[:, 1], -sin * velocity[:, 0] + cos * velocity[:, 1]], -1)
-    body_a = np.stack([cos * acceleration[:, 0] + sin * acceleration[:, 1],
-                       -sin * acceleration[:, 0] + cos * acceleration[:, 1]], -1)  # fmt: skip
+    body_a = np.stack(
+        [cos * acceleration[:, 0] + sin * acceleration[:, 1], -sin * acceleration[:, 0] + cos * acceleration[:, 1]], -1
+    )
     speed = np.linalg.norm(velocity, axis=-1)
     steering = np.where(
         speed > min_steering_speed_mps, np.arctan(vehicle.wheel_base * yaw_rate / np.maximum(speed, 1e-6)), 0.0

@@ -110,8 +110,14 @@ class CoreConfig:
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"CoreConfig.{name}: expected a finite value > 0, got {value!r}")
-        types = {"sampling": SamplingConfig, "postprocess": PostprocessConfig, "scorer": ScorerConfig,
-                 "forecast": ForecastConfig, "tracker": TrackerConfig, "fallback": FallbackConfig}  # fmt: skip
+        types = {
+            "sampling": SamplingConfig,
+            "postprocess": PostprocessConfig,
+            "scorer": ScorerConfig,
+            "forecast": ForecastConfig,
+            "tracker": TrackerConfig,
+            "fallback": FallbackConfig,
+        }
         for name, config_type in types.items():
             value = _nested(config_type, getattr(self, name))
             if not isinstance(value, config_type):
@@ -322,9 +328,14 @@ class FlowDriveCore:
         emergency = outcome is not None and bool(outcome.result.emergency_brake)
         if emergency:
             LOG.debug("emergency brake: the best candidate collides at fault within the brake horizon")
-            poses, _ = brake_along_path(ego_pose, scene.ego.speed, self.times_s,
-                                        self.config.fallback.emergency_deceleration_mps2,
-                                        brake_path(progress.route, progress.lane), self.config.fallback)  # fmt: skip
+            poses, _ = brake_along_path(
+                ego_pose,
+                scene.ego.speed,
+                self.times_s,
+                self.config.fallback.emergency_deceleration_mps2,
+                brake_path(progress.route, progress.lane),
+                self.config.fallback,
+            )
             chosen = None
         else:
             chosen = 0 if best is None else best
@@ -356,8 +367,9 @@ class FlowDriveCore:
                 progress.route = route_centerline(scene)
                 progress.lane = current_lane(scene, progress.route)
             path = brake_path(progress.route, progress.lane)
-            poses, _ = brake_along_path(ego_pose, scene.ego.speed, self.times_s,
-                                        config.fallback.deceleration_mps2, path, config.fallback)  # fmt: skip
+            poses, _ = brake_along_path(
+                ego_pose, scene.ego.speed, self.times_s, config.fallback.deceleration_mps2, path, config.fallback
+            )
         except Exception:  # the map itself is unusable: brake straight ahead
             poses, _ = brake_along_path(ego_pose, scene.ego.speed, self.times_s, config.fallback.deceleration_mps2)
         candidates = progress.candidates

@@ -189,7 +189,7 @@ def _unit(vectors: torch.Tensor, min_norm: float, fallback: torch.Tensor) -> tor
 
 def _first_step_velocity(
     segment: torch.Tensor, ego_velocity: torch.Tensor, config: PostprocessConfig
-) -> Tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+) -> Tuple[torch.Tensor, torch.Tensor]:
     """Velocity ``[..., 2]`` of the first segment, moved to within ``a_vec dt`` of the ego velocity (official),
     and whether it was moved ``[...]``."""
     velocity = segment / config.dt_s

@@ -83,8 +83,9 @@ def starting_lane(scene: Scene) -> Optional[str]:
     if containing:
         errors = [abs(float(wrap_angle(_lane_heading_at(lane, pose[:2]) - pose[2]))) for lane in containing]
         return containing[int(np.argmin(errors))].id
-    centre = Point(pose[0] + vehicle.rear_axle_to_center * np.cos(pose[2]),
-                   pose[1] + vehicle.rear_axle_to_center * np.sin(pose[2]))  # fmt: skip
+    centre = Point(
+        pose[0] + vehicle.rear_axle_to_center * np.cos(pose[2]), pose[1] + vehicle.rear_axle_to_center * np.sin(pose[2])
+    )
     for lane in lanes.values():
         if lane.polygon is not None and lane.polygon.contains(centre):
             return lane.id
@@ -92,9 +93,7 @@ def starting_lane(scene: Scene) -> Optional[str]:
     return list(lanes)[int(np.argmin(distances))]
 
 
-def _shortest_path(
-    start: str, lanes: Dict[str, Lane], target_roadblock: str
-) -> Tuple[List[str], bool]:  # fmt: skip
+def _shortest_path(start: str, lanes: Dict[str, Lane], target_roadblock: str) -> Tuple[List[str], bool]:
     """Dijkstra from ``start`` to any lane of ``target_roadblock`` through ``lanes`` (cost: lane length)."""
     lengths = {lane_id: float(polyline_lengths(lane.centerline)[-1]) for lane_id, lane in lanes.items()}
     parent: Dict[str, Optional[str]] = {start: None}

@@ -201,8 +201,12 @@ class ScoringContext:
 
     def __post_init__(self) -> None:
         _set(self, "ego_state", check_array("ScoringContext.ego_state", self.ego_state, (NUM_STATE_CHANNELS,)))
-        for name, expected in (("obstacles", ObstacleForecast), ("drivable_area", DrivableArea),
-                               ("red_lights", RedLights), ("vehicle", VehicleParameters)):  # fmt: skip
+        for name, expected in (
+            ("obstacles", ObstacleForecast),
+            ("drivable_area", DrivableArea),
+            ("red_lights", RedLights),
+            ("vehicle", VehicleParameters),
+        ):
             value = getattr(self, name)
             if not isinstance(value, expected):
                 raise ValueError(f"ScoringContext.{name}: expected {expected.__name__}, got {type(value).__name__}")

@@ -107,8 +107,11 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
         poses, speeds_now = agents.poses[:, -1], agents.velocities[:, -1]
         distances = np.hypot(poses[:, 0] - ego_center[0], poses[:, 1] - ego_center[1])
         near = valid & (distances <= config.map_radius_m)
-        limits = {AgentType.VEHICLE: config.max_vehicles, AgentType.PEDESTRIAN: config.max_pedestrians,
-                  AgentType.BICYCLE: config.max_bicycles}  # fmt: skip
+        limits = {
+            AgentType.VEHICLE: config.max_vehicles,
+            AgentType.PEDESTRIAN: config.max_pedestrians,
+            AgentType.BICYCLE: config.max_bicycles,
+        }
         for agent_type, limit in limits.items():
             kept = _nearest(distances, np.flatnonzero(near & (agents.types == agent_type)), limit)
             tokens += [agents.track_ids[index] for index in kept]

@@ -177,9 +177,13 @@ def score_candidates(states: np.ndarray, context: ScoringContext, config: Scorer
 
     occupancy = ObstacleOccupancy(context.obstacles, context.collided_tokens)
     collisions = at_fault_collisions(
-        states, coords, several_lanes_or_off_road, occupancy,
-        config.collision_stopped_speed_mps, config.static_collision_score,
-    )  # fmt: skip
+        states,
+        coords,
+        several_lanes_or_off_road,
+        occupancy,
+        config.collision_stopped_speed_mps,
+        config.static_collision_score,
+    )
     ddc = metrics.driving_direction_compliance(
         coords, flags, config.direction_compliance_m, config.direction_violation_m
     )
@@ -187,9 +191,14 @@ def score_candidates(states: np.ndarray, context: ScoringContext, config: Scorer
     progress_raw = metrics.progress_along(coords, context.centerline_string)
     exposed = several_lanes_or_off_road | metrics.rear_axle_in_polygons(states, context.intersections)
     ttc = time_to_collision(
-        states, coords, exposed, occupancy, context.dt,
-        config.ttc_offsets_steps, config.ttc_stopped_speed_mps,
-    )  # fmt: skip
+        states,
+        coords,
+        exposed,
+        occupancy,
+        context.dt,
+        config.ttc_offsets_steps,
+        config.ttc_stopped_speed_mps,
+    )
     checks = comfort_checks(states, context.dt, config.comfort)
     comfortable = np.asarray(checks.all(axis=-1), dtype=np.float64)
     speed_limit = metrics.speed_limit_compliance(states, areas.center_limit_mps, config.max_overspeed_mps)
@@ -197,8 +206,13 @@ def score_candidates(states: np.ndarray, context: ScoringContext, config: Scorer
 
     multiplicative = collisions.score * ddc * dac
     ego_progress = metrics.normalized_progress(progress_raw, multiplicative, config.min_progress_m)
-    values = {"progress": ego_progress, "ttc": ttc.score, "comfort": comfortable,
-              "speed_limit": speed_limit, "red_light": red_light}  # fmt: skip
+    values = {
+        "progress": ego_progress,
+        "ttc": ttc.score,
+        "comfort": comfortable,
+        "speed_limit": speed_limit,
+        "red_light": red_light,
+    }
     weights = config.weights()
     weighted = sum(weight * values[name] for name, weight in weights.items())
     scores = multiplicative * (np.asarray(weighted) / sum(weights.values()))

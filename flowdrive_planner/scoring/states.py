@@ -56,8 +56,12 @@ def ego_box_coords(states: np.ndarray, vehicle: VehicleParameters) -> np.ndarray
     center_y = states[..., StateIndex.Y] + vehicle.rear_axle_to_center * sin
     half_length, half_width = vehicle.length / 2.0, vehicle.width / 2.0
     coords = np.empty((*states.shape[:-1], 5, 2), dtype=np.float64)
-    signs = {BoxPoint.FRONT_LEFT: (1.0, 1.0), BoxPoint.REAR_LEFT: (-1.0, 1.0),
-             BoxPoint.REAR_RIGHT: (-1.0, -1.0), BoxPoint.FRONT_RIGHT: (1.0, -1.0)}  # fmt: skip
+    signs = {
+        BoxPoint.FRONT_LEFT: (1.0, 1.0),
+        BoxPoint.REAR_LEFT: (-1.0, 1.0),
+        BoxPoint.REAR_RIGHT: (-1.0, -1.0),
+        BoxPoint.FRONT_RIGHT: (1.0, -1.0),
+    }
     for point, (lon_sign, lat_sign) in signs.items():
         lon, lat = lon_sign * half_length, lat_sign * half_width
         coords[..., point, 0] = center_x + (lat * normal_cos + lon * cos)

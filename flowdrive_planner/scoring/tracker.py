@@ -44,8 +44,15 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         if self.tracking_horizon < 2:
             raise ValueError(f"TrackerConfig.tracking_horizon: expected >= 2 steps, got {self.tracking_horizon}")
-        for name in ("jerk_penalty", "curvature_rate_penalty", "initial_curvature_penalty", "stopping_gain",
-                     "stopping_velocity", "accel_time_constant", "steering_angle_time_constant"):  # fmt: skip
+        for name in (
+            "jerk_penalty",
+            "curvature_rate_penalty",
+            "initial_curvature_penalty",
+            "stopping_gain",
+            "stopping_velocity",
+            "accel_time_constant",
+            "steering_angle_time_constant",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"TrackerConfig.{name}: expected > 0, got {getattr(self, name)}")
         if self.velocity_regularizer not in ("pdm", "devkit"):
@@ -135,9 +142,13 @@ def fit_reference_profiles(poses: np.ndarray, dt: float, config: TrackerConfig =
 
 
 def _lateral_command(
-    lateral_state: np.ndarray, velocities: np.ndarray, curvatures: np.ndarray, dt: float, wheel_base: float,
+    lateral_state: np.ndarray,
+    velocities: np.ndarray,
+    curvatures: np.ndarray,
+    dt: float,
+    wheel_base: float,
     config: TrackerConfig,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """Steering-rate commands ``[K]`` from errors ``[K, 3]`` and horizon velocity / curvature ``[K, N]``.
 
     The linearised error dynamics over the N Euler steps (input held) are composed in closed form,
@@ -232,9 +243,15 @@ def simulate(
 
 
 def _propagate(
-    state: np.ndarray, accel_cmd: np.ndarray, steering_rate_cmd: np.ndarray, dt: float, wheel_base: float,
-    accel_blend: float, steer_blend: float, config: TrackerConfig,
-) -> np.ndarray:  # fmt: skip
+    state: np.ndarray,
+    accel_cmd: np.ndarray,
+    steering_rate_cmd: np.ndarray,
+    dt: float,
+    wheel_base: float,
+    accel_blend: float,
+    steer_blend: float,
+    config: TrackerConfig,
+) -> np.ndarray:
     """One Euler step of the kinematic bicycle with first-order command lags; states ``[K, 11]``."""
     accel = state[:, StateIndex.ACCELERATION_X]
     steering = state[:, StateIndex.STEERING_ANGLE]

@@ -57,8 +57,10 @@ class AblationPlan:
     def __post_init__(self) -> None:
         bad = [s for s in self.strategies if s not in BALANCE_STRATEGIES]
         if bad or not self.strategies:
-            raise ValueError(f"AblationPlan.strategies: expected a non-empty subset of {BALANCE_STRATEGIES}, got "
-                             f"{list(self.strategies)}")  # fmt: skip
+            raise ValueError(
+                f"AblationPlan.strategies: expected a non-empty subset of {BALANCE_STRATEGIES}, got "
+                f"{list(self.strategies)}"
+            )
         bad = [m for m in self.modes if m not in EVAL_MODES]
         if bad or not self.modes:
             raise ValueError(f"AblationPlan.modes: expected a non-empty subset of {EVAL_MODES}, got {list(self.modes)}")
@@ -143,9 +145,15 @@ def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Pat
     tic = time.perf_counter()
     scores = run_suite(cases, item.planner, item.reactive, plan.workers, progress, options)
     seconds = round(time.perf_counter() - tic, 1)
-    meta: Dict[str, object] = {"planner": item.planner, "strategy": item.strategy, "reactive": item.reactive,
-                               "suite": plan.suite, "per_type": plan.per_type, "scenarios": len(cases),
-                               "seconds": seconds}  # fmt: skip
+    meta: Dict[str, object] = {
+        "planner": item.planner,
+        "strategy": item.strategy,
+        "reactive": item.reactive,
+        "suite": plan.suite,
+        "per_type": plan.per_type,
+        "scenarios": len(cases),
+        "seconds": seconds,
+    }
     write_results(path, scores, meta)
     return path
 
@@ -171,21 +179,28 @@ def render_report(plan: AblationPlan, commands: Sequence[str], title: str = "Bal
     lines = [f"## {title}", ""]
     first = next(iter(results.values()))["meta"]
     subset = "" if first.get("per_type") is None else f" (the first {first['per_type']} of each type)"
-    lines.append(f"Suite `{first['suite']}`, {first['scenarios']} scenarios per evaluation{subset}; mean nuPlan "
-                 "closed-loop score.")  # fmt: skip
+    lines.append(
+        f"Suite `{first['suite']}`, {first['scenarios']} scenarios per evaluation{subset}; mean nuPlan "
+        "closed-loop score."
+    )
     for strategy in plan.strategies:
         info, used = plan.run_dir(strategy) / "train_time.json", plan.run_dir(strategy) / "config.json"
         if info.is_file() and used.is_file():  # the run's own settings, not this command's
             minutes, loop = json.loads(info.read_text())["minutes"], json.loads(used.read_text())["loop"]
-            lines.append(f"- {STRATEGY_LABELS[strategy]}: trained in {minutes:.1f} min wall time "
-                         f"({loop['max_steps']} steps of {loop['batch_size']} samples).")  # fmt: skip
+            lines.append(
+                f"- {STRATEGY_LABELS[strategy]}: trained in {minutes:.1f} min wall time "
+                f"({loop['max_steps']} steps of {loop['batch_size']} samples)."
+            )
     lines += ["", "| model | " + " | ".join(_column(m, r) for m in plan.modes for r in plan.reactive) + " |"]
     lines.append("|---" * (1 + len(plan.modes) * len(plan.reactive)) + "|")
     base = [_cell(results, evaluation_name(Evaluation(BASELINE, None, r), plan.per_type), "all") for r in plan.reactive]
     lines.append("| constant velocity | " + " | ".join(base * len(plan.modes)) + " |")
     for strategy in plan.strategies:
-        cells = [_cell(results, evaluation_name(Evaluation(m, strategy, r), plan.per_type), "all") for m in plan.modes
-                 for r in plan.reactive]  # fmt: skip
+        cells = [
+            _cell(results, evaluation_name(Evaluation(m, strategy, r), plan.per_type), "all")
+            for m in plan.modes
+            for r in plan.reactive
+        ]
         lines.append(f"| {STRATEGY_LABELS[strategy]} | " + " | ".join(cells) + " |")
     for mode in plan.modes:
         for reactive in plan.reactive:

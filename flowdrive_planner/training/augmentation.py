@@ -76,8 +76,10 @@ class AugmentationConfig:
     def __post_init__(self) -> None:
         for name in ("low", "high"):
             if len(getattr(self, name)) != len(STATE_NAMES):
-                raise ValueError(f"AugmentationConfig.{name}: expected {len(STATE_NAMES)} values {STATE_NAMES}, "
-                                 f"got {len(getattr(self, name))}")  # fmt: skip
+                raise ValueError(
+                    f"AugmentationConfig.{name}: expected {len(STATE_NAMES)} values {STATE_NAMES}, "
+                    f"got {len(getattr(self, name))}"
+                )
         bad = [n for n, lo, hi in zip(STATE_NAMES, self.low, self.high) if lo > hi]
         if bad:
             raise ValueError(f"AugmentationConfig: expected low <= high, violated for {bad}")
@@ -88,8 +90,10 @@ class AugmentationConfig:
                 f"AugmentationConfig.noise: expected 'uniform' or 'truncated_gaussian', got {self.noise!r}"
             )
         if self.refit_steps < 2 or self.heading_target_step < 0:
-            raise ValueError(f"AugmentationConfig: expected refit_steps >= 2 and heading_target_step >= 0, got "
-                             f"{self.refit_steps} and {self.heading_target_step}")  # fmt: skip
+            raise ValueError(
+                f"AugmentationConfig: expected refit_steps >= 2 and heading_target_step >= 0, got "
+                f"{self.refit_steps} and {self.heading_target_step}"
+            )
         for name in ("dt_s", "wheel_base_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"AugmentationConfig.{name}: expected > 0, got {getattr(self, name)}")
@@ -119,8 +123,9 @@ def _ego_state_vector(ego: torch.Tensor) -> torch.Tensor:
     return torch.cat([ego[:, :2], yaw.unsqueeze(1), ego[:, rest]], dim=1)
 
 
-def _draw(batch: int, config: AugmentationConfig, generator: Optional[torch.Generator],
-          device: torch.device) -> Tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+def _draw(
+    batch: int, config: AugmentationConfig, generator: Optional[torch.Generator], device: torch.device
+) -> Tuple[torch.Tensor, torch.Tensor]:
     source = generator.device if generator is not None else torch.device("cpu")
     u = torch.rand(batch, generator=generator, device=source)
     low = torch.tensor(config.low, dtype=torch.float32, device=source)
@@ -133,8 +138,9 @@ def _draw(batch: int, config: AugmentationConfig, generator: Optional[torch.Gene
     return u.to(device), noise.to(device)
 
 
-def perturb_ego_state(ego: torch.Tensor, config: AugmentationConfig,
-                      generator: Optional[torch.Generator] = None) -> Tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+def perturb_ego_state(
+    ego: torch.Tensor, config: AugmentationConfig, generator: Optional[torch.Generator] = None
+) -> Tuple[torch.Tensor, torch.Tensor]:
     """Steps 1-2 of the module docstring.
 
     Args:
@@ -173,8 +179,10 @@ def refit_future(future: torch.Tensor, state: torch.Tensor, config: Augmentation
     quintic from ``state [B, 9]`` (:data:`STATE_NAMES`, same frame) to pose ``refit_steps``."""
     n, dt = config.refit_steps, config.dt_s
     if future.dim() != 3 or future.shape[-1] != 3 or future.shape[1] <= max(n, config.heading_target_step):
-        raise ValueError(f"future: expected shape [B, T > {max(n, config.heading_target_step)}, 3] for "
-                         f"refit_steps={n}, got {list(future.shape)}")  # fmt: skip
+        raise ValueError(
+            f"future: expected shape [B, T > {max(n, config.heading_target_step)}, 3] for "
+            f"refit_steps={n}, got {list(future.shape)}"
+        )
     if state.shape != (future.shape[0], len(STATE_NAMES)):
         raise ValueError(f"state: expected shape [{future.shape[0]}, {len(STATE_NAMES)}], got {list(state.shape)}")
     target = future[:, config.heading_target_step, :2]
@@ -208,8 +216,12 @@ def refit_future(future: torch.Tensor, state: torch.Tensor, config: Augmentation
     return torch.cat([refit, future[:, n:]], dim=1)
 
 
-def augment(features: FlowDriveFeatures, future: torch.Tensor, config: AugmentationConfig,
-            generator: Optional[torch.Generator] = None) -> AugmentedBatch:  # fmt: skip
+def augment(
+    features: FlowDriveFeatures,
+    future: torch.Tensor,
+    config: AugmentationConfig,
+    generator: Optional[torch.Generator] = None,
+) -> AugmentedBatch:
     """Augment a raw batch (module docstring): perturb, refit the first 2 s of the future, re-centre everything.
 
     Args:
@@ -235,8 +247,21 @@ def augment(features: FlowDriveFeatures, future: torch.Tensor, config: Augmentat
     future = torch.where(perturbed[:, None, None], refit, future)
     pose = torch.where(perturbed[:, None], state[:, :3], torch.zeros_like(state[:, :3]))
     yaw = state[:, _YAW]
-    updated = torch.stack([state[:, _X], state[:, _Y], torch.cos(yaw), torch.sin(yaw), state[:, _VX], state[:, _VY],
-                           state[:, _AX], state[:, _AY], state[:, _STEER], state[:, _YAW_RATE]], dim=1)  # fmt: skip
+    updated = torch.stack(
+        [
+            state[:, _X],
+            state[:, _Y],
+            torch.cos(yaw),
+            torch.sin(yaw),
+            state[:, _VX],
+            state[:, _VY],
+            state[:, _AX],
+            state[:, _AY],
+            state[:, _STEER],
+            state[:, _YAW_RATE],
+        ],
+        dim=1,
+    )
     values = features.as_dict()
     values["ego_current_state"] = torch.where(perturbed[:, None], updated.to(ego.dtype), ego)
     moved = recenter(FlowDriveFeatures(**values), pose)

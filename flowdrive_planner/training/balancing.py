@@ -109,16 +109,26 @@ class ClusterModel:
     # ----------------------------------------------------------------------------------------------------------------
     def to_dict(self) -> Dict[str, Any]:
         """JSON-ready mapping."""
-        return {"format": FORMAT, "num_clusters": self.num_clusters, "seed": self.seed,
-                "centers": self.centers.tolist(), "counts": self.counts.tolist(), "extra": self.extra}  # fmt: skip
+        return {
+            "format": FORMAT,
+            "num_clusters": self.num_clusters,
+            "seed": self.seed,
+            "centers": self.centers.tolist(),
+            "counts": self.counts.tolist(),
+            "extra": self.extra,
+        }
 
     @classmethod
     def from_dict(cls, mapping: Dict[str, Any]) -> ClusterModel:
         """Inverse of :meth:`to_dict`."""
         if mapping.get("format") != FORMAT:
             raise ValueError(f"ClusterModel: expected format {FORMAT!r}, got {mapping.get('format')!r}")
-        return cls(np.asarray(mapping["centers"]), np.asarray(mapping["counts"]), int(mapping["seed"]),
-                   dict(mapping.get("extra") or {}))  # fmt: skip
+        return cls(
+            np.asarray(mapping["centers"]),
+            np.asarray(mapping["counts"]),
+            int(mapping["seed"]),
+            dict(mapping.get("extra") or {}),
+        )
 
     def save(self, path: PathLike) -> Path:
         """Write ``.json`` or ``.npz`` (chosen by the suffix) atomically; returns the path."""
@@ -161,8 +171,12 @@ def fit_clusters(descriptors: np.ndarray, num_clusters: int = 20, seed: int = 42
     if not 1 <= num_clusters <= x.shape[0]:
         raise ValueError(f"num_clusters: expected 1 <= K <= N = {x.shape[0]}, got {num_clusters}")
     kmeans = KMeans(n_clusters=num_clusters, random_state=seed, n_init=n_init).fit(x)
-    model = ClusterModel(kmeans.cluster_centers_, np.zeros(num_clusters, dtype=np.int64), seed,
-                         {"num_samples": int(x.shape[0]), "inertia": float(kmeans.inertia_)})  # fmt: skip
+    model = ClusterModel(
+        kmeans.cluster_centers_,
+        np.zeros(num_clusters, dtype=np.int64),
+        seed,
+        {"num_samples": int(x.shape[0]), "inertia": float(kmeans.inertia_)},
+    )
     counts = np.bincount(model.assign(x), minlength=num_clusters)
     return ClusterModel(model.centers, counts, seed, model.extra)
 
@@ -186,9 +200,12 @@ def class_labels(names: Sequence[str]) -> Tuple[np.ndarray, Tuple[str, ...]]:
     return labels.astype(np.int64).reshape(-1), tuple(classes.tolist())
 
 
-def sample_weights(strategy: BalanceStrategy, future: Optional[np.ndarray] = None,
-                   scenario_types: Optional[Sequence[str]] = None,
-                   clusters: Optional[ClusterModel] = None) -> Optional[np.ndarray]:  # fmt: skip
+def sample_weights(
+    strategy: BalanceStrategy,
+    future: Optional[np.ndarray] = None,
+    scenario_types: Optional[Sequence[str]] = None,
+    clusters: Optional[ClusterModel] = None,
+) -> Optional[np.ndarray]:
     """Per-sample weights ``[N]`` (mean over classes 1) for ``strategy``; ``None`` for ``"none"`` (uniform).
 
     Args:
@@ -210,8 +227,9 @@ def sample_weights(strategy: BalanceStrategy, future: Optional[np.ndarray] = Non
     raise ValueError(f"sample_weights: strategy expected one of {BALANCE_STRATEGIES}, got {strategy!r}")
 
 
-def expected_class_counts(labels: np.ndarray, weights: Optional[np.ndarray], num_classes: int,
-                          num_draws: Optional[int] = None) -> np.ndarray:  # fmt: skip
+def expected_class_counts(
+    labels: np.ndarray, weights: Optional[np.ndarray], num_classes: int, num_draws: Optional[int] = None
+) -> np.ndarray:
     """Expected draws per class ``[num_classes]`` when ``num_draws`` (default N) samples are drawn proportionally
     to ``weights`` (``None``: uniformly)."""
     labels = np.asarray(labels, dtype=np.int64)

@@ -31,8 +31,14 @@ def _save(figure: object, path: PathLike) -> Path:
     return target
 
 
-def plot_cluster_centers(path: PathLike, clusters: ClusterModel, futures: np.ndarray, labels: np.ndarray,
-                         samples_per_cluster: int = 30, seed: int = 0) -> Path:  # fmt: skip
+def plot_cluster_centers(
+    path: PathLike,
+    clusters: ClusterModel,
+    futures: np.ndarray,
+    labels: np.ndarray,
+    samples_per_cluster: int = 30,
+    seed: int = 0,
+) -> Path:
     """Write the centres figure to ``path`` (PNG).
 
     Args:
@@ -51,8 +57,12 @@ def plot_cluster_centers(path: PathLike, clusters: ClusterModel, futures: np.nda
     centers = clusters.centers_m()
     rng = np.random.default_rng(seed)
     order = np.argsort(-np.bincount(labels, minlength=k), kind="stable")
-    chosen = {c: rng.choice(np.flatnonzero(labels == c), size=min(samples_per_cluster, int((labels == c).sum())),
-                            replace=False) for c in range(k)}  # fmt: skip
+    chosen = {
+        c: rng.choice(
+            np.flatnonzero(labels == c), size=min(samples_per_cluster, int((labels == c).sum())), replace=False
+        )
+        for c in range(k)
+    }
     shown = np.concatenate([centers.reshape(-1, 2)] + [futures[i, :, :2].reshape(-1, 2) for i in chosen.values()])
     forward = (min(-5.0, float(shown[:, 0].min()) - 2.0), float(shown[:, 0].max()) + 5.0)
     lateral = max(float(np.abs(shown[:, 1]).max()) + 3.0, (forward[1] - forward[0]) / 3.0)

@@ -40,8 +40,10 @@ def _train(args: argparse.Namespace) -> int:
 
     config = load_training_config(args.config, args.overrides)
     result = run_training(config)
-    print(f"trained to step {result.step} (last loss {result.loss:.5f}); checkpoint {result.checkpoint}; "
-          f"model {result.model_path}")  # fmt: skip
+    print(
+        f"trained to step {result.step} (last loss {result.loss:.5f}); checkpoint {result.checkpoint}; "
+        f"model {result.model_path}"
+    )
     return 0
 
 
@@ -96,8 +98,10 @@ def _cluster(args: argparse.Namespace) -> int:
     print(f"{len(labels)} samples, {model.num_clusters} clusters -> {output}")
     print("cluster | end x [m] | end y [m] | samples | per epoch: none  scenario  cluster")
     for c in np.argsort(-counts["none"], kind="stable"):
-        print(f"{c:7d} | {ends[c, 0]:9.1f} | {ends[c, 1]:9.1f} | {int(counts['none'][c]):7d} | "
-              f"{counts['none'][c]:14.0f} {counts['scenario'][c]:9.0f} {counts['cluster'][c]:8.0f}")  # fmt: skip
+        print(
+            f"{c:7d} | {ends[c, 0]:9.1f} | {ends[c, 1]:9.1f} | {int(counts['none'][c]):7d} | "
+            f"{counts['none'][c]:14.0f} {counts['scenario'][c]:9.0f} {counts['cluster'][c]:8.0f}"
+        )
     return 0
 
 

@@ -59,8 +59,10 @@ class OptimConfig:
 
     def __post_init__(self) -> None:
         if not self.lr > 0 or self.weight_decay < 0 or self.eps <= 0 or self.grad_clip_norm < 0:
-            raise ValueError(f"OptimConfig: expected lr > 0, weight_decay >= 0, eps > 0, grad_clip_norm >= 0, got "
-                             f"{self.lr}, {self.weight_decay}, {self.eps}, {self.grad_clip_norm}")  # fmt: skip
+            raise ValueError(
+                f"OptimConfig: expected lr > 0, weight_decay >= 0, eps > 0, grad_clip_norm >= 0, got "
+                f"{self.lr}, {self.weight_decay}, {self.eps}, {self.grad_clip_norm}"
+            )
         if len(self.betas) != 2 or not all(0.0 <= b < 1.0 for b in self.betas):
             raise ValueError(f"OptimConfig.betas: expected two values in [0, 1), got {self.betas}")
         if self.warmup_steps < 0:

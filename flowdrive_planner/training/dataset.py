@@ -75,13 +75,18 @@ class TrainingBatch:
 
     def to(self, device: Union[str, torch.device]) -> TrainingBatch:
         """The batch on ``device``."""
-        return TrainingBatch(self.features.to(device), self.future.to(device), self.scenario_types,
-                             self.indices.to(device))  # fmt: skip
+        return TrainingBatch(
+            self.features.to(device), self.future.to(device), self.scenario_types, self.indices.to(device)
+        )
 
     def pin_memory(self) -> TrainingBatch:
         """Page-locked copy (used by ``DataLoader(pin_memory=True)``)."""
-        return TrainingBatch(self.features.map(lambda t: t.pin_memory()), self.future.pin_memory(),
-                             self.scenario_types, self.indices.pin_memory())  # fmt: skip
+        return TrainingBatch(
+            self.features.map(lambda t: t.pin_memory()),
+            self.future.pin_memory(),
+            self.scenario_types,
+            self.indices.pin_memory(),
+        )
 
 
 def collate_samples(samples: Sequence[TrainingSample]) -> TrainingBatch:
@@ -160,8 +165,9 @@ class ShardedDataset(TrainingDataset):
             raise FileNotFoundError(f"ShardedDataset: no {INDEX_NAME} at {path}")
         index = json.loads(index_path.read_text())
         if index.get("format") != SHARD_FORMAT:
-            raise ValueError(f"ShardedDataset: {index_path} expected format {SHARD_FORMAT!r}, got "
-                             f"{index.get('format')!r}")  # fmt: skip
+            raise ValueError(
+                f"ShardedDataset: {index_path} expected format {SHARD_FORMAT!r}, got {index.get('format')!r}"
+            )
         if max_open_shards < 1:
             raise ValueError(f"ShardedDataset.max_open_shards: expected >= 1, got {max_open_shards}")
         self.root = index_path.parent
@@ -188,8 +194,9 @@ class ShardedDataset(TrainingDataset):
         size = self.offsets[shard + 1] - self.offsets[shard]
         if FUTURE_KEY not in arrays or arrays[FUTURE_KEY].shape[0] != size:
             got = list(arrays[FUTURE_KEY].shape) if FUTURE_KEY in arrays else "no such key"
-            raise ValueError(f"ShardedDataset: {self.files[shard]} expected {FUTURE_KEY} with {size} rows (index), "
-                             f"got {got}")  # fmt: skip
+            raise ValueError(
+                f"ShardedDataset: {self.files[shard]} expected {FUTURE_KEY} with {size} rows (index), got {got}"
+            )
         self._open[shard] = arrays
         while len(self._open) > self.max_open_shards:
             self._open.popitem(last=False)

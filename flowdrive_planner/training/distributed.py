@@ -26,8 +26,10 @@ class DistInfo:
 
     def __post_init__(self) -> None:
         if self.world_size < 1 or not 0 <= self.rank < self.world_size or self.local_rank < 0:
-            raise ValueError(f"DistInfo: expected 0 <= rank < world_size and local_rank >= 0, got rank {self.rank}, "
-                             f"world_size {self.world_size}, local_rank {self.local_rank}")  # fmt: skip
+            raise ValueError(
+                f"DistInfo: expected 0 <= rank < world_size and local_rank >= 0, got rank {self.rank}, "
+                f"world_size {self.world_size}, local_rank {self.local_rank}"
+            )
 
     @property
     def is_main(self) -> bool:

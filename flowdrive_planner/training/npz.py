@@ -70,6 +70,7 @@ def open_npz(path: PathLike, mmap: bool = True) -> Dict[str, np.ndarray]:
             if len(shape) == 0 or int(np.prod(shape)) == 0:
                 arrays[name] = _read_member(archive, info)
                 continue
-            arrays[name] = np.memmap(source, dtype=dtype, mode="r", shape=shape, order="F" if fortran else "C",
-                                     offset=raw.tell())  # fmt: skip
+            arrays[name] = np.memmap(
+                source, dtype=dtype, mode="r", shape=shape, order="F" if fortran else "C", offset=raw.tell()
+            )
     return arrays

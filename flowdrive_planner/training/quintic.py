@@ -21,8 +21,15 @@ import torch
 __all__ = ["evaluate_quintic", "quintic_coefficients"]
 
 
-def quintic_coefficients(p0: torch.Tensor, v0: torch.Tensor, a0: torch.Tensor, p1: torch.Tensor, v1: torch.Tensor,
-                         a1: torch.Tensor, duration: float) -> torch.Tensor:  # fmt: skip
+def quintic_coefficients(
+    p0: torch.Tensor,
+    v0: torch.Tensor,
+    a0: torch.Tensor,
+    p1: torch.Tensor,
+    v1: torch.Tensor,
+    a1: torch.Tensor,
+    duration: float,
+) -> torch.Tensor:
     """Coefficients ``[..., 6]`` (``c0 ... c5``) from broadcastable boundary values at ``t = 0`` and ``t = duration``.
 
     Args:

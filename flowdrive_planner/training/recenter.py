@@ -21,12 +21,18 @@ __all__ = ["recenter", "recenter_future", "se2_inverse", "wrap_angle"]
 Frame = Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 Pair = Tuple[int, int]
 
-_EGO_VECTORS: Sequence[Pair] = ((EgoChannel.COS, EgoChannel.SIN), (EgoChannel.VX, EgoChannel.VY),
-                                (EgoChannel.AX, EgoChannel.AY))  # fmt: skip
+_EGO_VECTORS: Sequence[Pair] = (
+    (EgoChannel.COS, EgoChannel.SIN),
+    (EgoChannel.VX, EgoChannel.VY),
+    (EgoChannel.AX, EgoChannel.AY),
+)
 _AGENT_VECTORS: Sequence[Pair] = ((AgentChannel.COS, AgentChannel.SIN), (AgentChannel.VX, AgentChannel.VY))
 _STATIC_VECTORS: Sequence[Pair] = ((StaticChannel.COS, StaticChannel.SIN),)
-_LANE_VECTORS: Sequence[Pair] = ((LaneChannel.DX, LaneChannel.DY), (LaneChannel.LEFT_DX, LaneChannel.LEFT_DY),
-                                 (LaneChannel.RIGHT_DX, LaneChannel.RIGHT_DY))  # fmt: skip
+_LANE_VECTORS: Sequence[Pair] = (
+    (LaneChannel.DX, LaneChannel.DY),
+    (LaneChannel.LEFT_DX, LaneChannel.LEFT_DY),
+    (LaneChannel.RIGHT_DX, LaneChannel.RIGHT_DY),
+)
 
 
 def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
@@ -55,12 +61,17 @@ def _frame(pose: torch.Tensor, like: torch.Tensor) -> Frame:
     shape = (pose.shape[0],) + (1,) * (like.dim() - 2)
     pose = pose.to(like.dtype)
     yaw = pose[:, 2]
-    return (pose[:, 0].reshape(shape), pose[:, 1].reshape(shape), torch.cos(yaw).reshape(shape),
-            torch.sin(yaw).reshape(shape))  # fmt: skip
+    return (
+        pose[:, 0].reshape(shape),
+        pose[:, 1].reshape(shape),
+        torch.cos(yaw).reshape(shape),
+        torch.sin(yaw).reshape(shape),
+    )
 
 
-def _transform(tensor: torch.Tensor, pose: torch.Tensor, point: Pair, vectors: Sequence[Pair],
-               keep_padding: bool = True) -> torch.Tensor:  # fmt: skip
+def _transform(
+    tensor: torch.Tensor, pose: torch.Tensor, point: Pair, vectors: Sequence[Pair], keep_padding: bool = True
+) -> torch.Tensor:
     """``tensor [B, ..., C]`` with channels ``point`` moved as a point and ``vectors`` rotated."""
     x, y, c, s = _frame(pose, tensor)
     out = tensor.clone()

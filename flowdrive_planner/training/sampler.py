@@ -32,9 +32,16 @@ class BalancedSampler(Sampler[int]):
         replacement: draw with replacement (default: True with weights, False without).
     """
 
-    def __init__(self, num_items: int, weights: Optional[Union[Sequence[float], np.ndarray]] = None,
-                 num_samples: Optional[int] = None, seed: int = 0, rank: int = 0, world_size: int = 1,
-                 replacement: Optional[bool] = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        num_items: int,
+        weights: Optional[Union[Sequence[float], np.ndarray]] = None,
+        num_samples: Optional[int] = None,
+        seed: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
+        replacement: Optional[bool] = None,
+    ) -> None:
         if num_items < 1:
             raise ValueError(f"BalancedSampler.num_items: expected >= 1, got {num_items}")
         if world_size < 1 or not 0 <= rank < world_size:
@@ -47,15 +54,18 @@ class BalancedSampler(Sampler[int]):
         if weights is not None:
             w = np.asarray(weights, dtype=np.float64)
             if w.shape != (self.num_items,) or not np.all(np.isfinite(w)) or (w < 0).any() or w.sum() <= 0:
-                raise ValueError(f"BalancedSampler.weights: expected {self.num_items} finite non-negative values "
-                                 f"with a positive sum, got shape {list(w.shape)}")  # fmt: skip
+                raise ValueError(
+                    f"BalancedSampler.weights: expected {self.num_items} finite non-negative values "
+                    f"with a positive sum, got shape {list(w.shape)}"
+                )
             self.probabilities = w / w.sum()
         self.replacement = (weights is not None) if replacement is None else bool(replacement)
         if weights is not None and not self.replacement:
             raise ValueError("BalancedSampler.replacement: weighted sampling is always with replacement")
         if not self.replacement and self.num_samples > self.num_items:
-            raise ValueError(f"BalancedSampler.num_samples: without replacement expected <= {self.num_items}, "
-                             f"got {self.num_samples}")  # fmt: skip
+            raise ValueError(
+                f"BalancedSampler.num_samples: without replacement expected <= {self.num_items}, got {self.num_samples}"
+            )
         self.seed, self.rank, self.world_size = int(seed), int(rank), int(world_size)
         self.epoch = 0
         self.start = 0

@@ -42,11 +42,14 @@ class WarmupCosineSchedule:
         min_ratio: final ``lr`` as a fraction of the base, in [0, 1].
     """
 
-    def __init__(self, optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int,
-                 min_ratio: float = 0.0) -> None:  # fmt: skip
+    def __init__(
+        self, optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int, min_ratio: float = 0.0
+    ) -> None:
         if warmup_steps < 0 or total_steps < warmup_steps or total_steps < 1:
-            raise ValueError(f"WarmupCosineSchedule: expected 0 <= warmup_steps <= total_steps and total_steps >= 1, "
-                             f"got {warmup_steps} and {total_steps}")  # fmt: skip
+            raise ValueError(
+                f"WarmupCosineSchedule: expected 0 <= warmup_steps <= total_steps and total_steps >= 1, "
+                f"got {warmup_steps} and {total_steps}"
+            )
         if not 0.0 <= min_ratio <= 1.0:
             raise ValueError(f"WarmupCosineSchedule.min_ratio: expected a value in [0, 1], got {min_ratio}")
         self.optimizer = optimizer
@@ -75,18 +78,26 @@ class WarmupCosineSchedule:
 
     def state_dict(self) -> Dict[str, Any]:
         """Plain state (weights_only-safe)."""
-        return {"warmup_steps": self.warmup_steps, "total_steps": self.total_steps, "min_ratio": self.min_ratio,
-                "base_lrs": list(self.base_lrs), "last_step": self.last_step}  # fmt: skip
+        return {
+            "warmup_steps": self.warmup_steps,
+            "total_steps": self.total_steps,
+            "min_ratio": self.min_ratio,
+            "base_lrs": list(self.base_lrs),
+            "last_step": self.last_step,
+        }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Inverse of :meth:`state_dict` (also sets the optimizer's rates)."""
         expected = {"warmup_steps", "total_steps", "min_ratio", "base_lrs", "last_step"}
         if set(state) != expected:
-            raise ValueError(f"WarmupCosineSchedule.load_state_dict: expected keys {sorted(expected)}, got "
-                             f"{sorted(state)}")  # fmt: skip
+            raise ValueError(
+                f"WarmupCosineSchedule.load_state_dict: expected keys {sorted(expected)}, got {sorted(state)}"
+            )
         if len(state["base_lrs"]) != len(self.optimizer.param_groups):
-            raise ValueError(f"WarmupCosineSchedule.load_state_dict: expected {len(self.optimizer.param_groups)} "
-                             f"base rates, got {len(state['base_lrs'])}")  # fmt: skip
+            raise ValueError(
+                f"WarmupCosineSchedule.load_state_dict: expected {len(self.optimizer.param_groups)} "
+                f"base rates, got {len(state['base_lrs'])}"
+            )
         self.warmup_steps, self.total_steps = int(state["warmup_steps"]), int(state["total_steps"])
         self.min_ratio, self.last_step = float(state["min_ratio"]), int(state["last_step"])
         self.base_lrs = [float(v) for v in state["base_lrs"]]

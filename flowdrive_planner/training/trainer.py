@@ -90,8 +90,9 @@ class Trainer:
             the process group must be initialised.
     """
 
-    def __init__(self, config: TrainingConfig, dataset: Optional[TrainingDataset] = None,
-                 info: Optional[DistInfo] = None) -> None:  # fmt: skip
+    def __init__(
+        self, config: TrainingConfig, dataset: Optional[TrainingDataset] = None, info: Optional[DistInfo] = None
+    ) -> None:
         self.config = config
         self.info = info if info is not None else DistInfo.current()
         loop = config.loop
@@ -103,8 +104,9 @@ class Trainer:
                 raise ValueError("TrainingConfig.data.path: expected a dataset path, got an empty string")
             dataset = open_dataset(config.data.path, config.data.max_open_shards)
         self.dataset = dataset
-        self.sampler = BalancedSampler(len(dataset), self._sample_weights(), seed=loop.seed, rank=self.info.rank,
-                                       world_size=self.info.world_size)  # fmt: skip
+        self.sampler = BalancedSampler(
+            len(dataset), self._sample_weights(), seed=loop.seed, rank=self.info.rank, world_size=self.info.world_size
+        )
         self.batches_per_epoch = self.sampler.per_rank // loop.batch_size
         if self.batches_per_epoch < 1:
             raise ValueError(
@@ -112,10 +114,17 @@ class Trainer:
                 f"({len(dataset)} samples, {self.info.world_size} ranks), got {loop.batch_size}"
             )
         workers = config.data.num_workers
-        self.loader = DataLoader(dataset, batch_size=loop.batch_size, sampler=self.sampler, num_workers=workers,
-                                 collate_fn=collate_samples, drop_last=True, persistent_workers=workers > 0,
-                                 pin_memory=self.device.type == "cuda",
-                                 generator=torch.Generator().manual_seed(loop.seed))  # fmt: skip
+        self.loader = DataLoader(
+            dataset,
+            batch_size=loop.batch_size,
+            sampler=self.sampler,
+            num_workers=workers,
+            collate_fn=collate_samples,
+            drop_last=True,
+            persistent_workers=workers > 0,
+            pin_memory=self.device.type == "cuda",
+            generator=torch.Generator().manual_seed(loop.seed),
+        )
         with torch.random.fork_rng(devices=[]):  # the same initial weights on every rank, global RNG untouched
             torch.manual_seed(loop.seed)
             net = FlowDriveNet(config.model)
@@ -125,10 +134,16 @@ class Trainer:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.model = DistributedDataParallel(self.net, device_ids=ids)
         optim = config.optim
-        self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=optim.lr, betas=tuple(optim.betas),  # type: ignore[arg-type]
-                                           eps=optim.eps, weight_decay=optim.weight_decay)  # fmt: skip
-        self.schedule = WarmupCosineSchedule(self.optimizer, min(optim.warmup_steps, loop.max_steps), loop.max_steps,
-                                             optim.min_lr_ratio)  # fmt: skip
+        self.optimizer = torch.optim.AdamW(
+            self.net.parameters(),
+            lr=optim.lr,
+            betas=tuple(optim.betas),  # type: ignore[arg-type]
+            eps=optim.eps,
+            weight_decay=optim.weight_decay,
+        )
+        self.schedule = WarmupCosineSchedule(
+            self.optimizer, min(optim.warmup_steps, loop.max_steps), loop.max_steps, optim.min_lr_ratio
+        )
         self.ema = EMA(self.net, max_decay=optim.ema_max_decay, schedule=optim.ema_schedule)  # type: ignore[arg-type]
         self._seed_streams(loop.seed)
         self.step = 0
@@ -211,8 +226,14 @@ class Trainer:
         def velocity(x_t: torch.Tensor, t: torch.Tensor, features: Any) -> torch.Tensor:
             return model(features, x_t, t)
 
-        terms = flow_matching_terms(velocity, augmented.features, x_data, self.generator,
-                                    self.config.loop.time_sampling, self.net.config.time_scale)  # type: ignore[arg-type]  # fmt: skip
+        terms = flow_matching_terms(
+            velocity,
+            augmented.features,
+            x_data,
+            self.generator,
+            self.config.loop.time_sampling,
+            self.net.config.time_scale,
+        )  # type: ignore[arg-type]
         return terms.loss
 
     def train_step(self) -> Dict[str, float]:
@@ -239,16 +260,28 @@ class Trainer:
         mean_loss = float(mean_across_ranks(self.info, total / loop.grad_accum_steps))
         self.last_loss = mean_loss
         samples = self.step * loop.grad_accum_steps * loop.batch_size * self.info.world_size
-        return {"step": self.step, "epoch": self.epoch, "loss": mean_loss, "lr": lr, "grad_norm": float(grad_norm),
-                "samples": samples, "elapsed_s": time.perf_counter() - self._started}  # fmt: skip
+        return {
+            "step": self.step,
+            "epoch": self.epoch,
+            "loss": mean_loss,
+            "lr": lr,
+            "grad_norm": float(grad_norm),
+            "samples": samples,
+            "elapsed_s": time.perf_counter() - self._started,
+        }
 
     def fit(self, until_step: Optional[int] = None) -> TrainResult:
         """Train up to ``min(until_step, max_steps)`` optimizer steps (checkpointing on the way)."""
         loop = self.config.loop
         end = loop.max_steps if until_step is None else min(int(until_step), loop.max_steps)
         self._started = time.perf_counter()
-        bar = tqdm(total=loop.max_steps, initial=self.step, unit="step", dynamic_ncols=True,
-                   disable=not (self.info.is_main and loop.progress))  # fmt: skip
+        bar = tqdm(
+            total=loop.max_steps,
+            initial=self.step,
+            unit="step",
+            dynamic_ncols=True,
+            disable=not (self.info.is_main and loop.progress),
+        )
         newest: Optional[Path] = latest_checkpoint(self.checkpoint_dir)
         model_path: Optional[Path] = None
         try:
@@ -258,8 +291,14 @@ class Trainer:
                 bar.update(1)
                 bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.2e}")
                 if self.step % loop.log_every == 0:
-                    LOG.info("step %d epoch %d loss %.5f lr %.3e grad_norm %.3f", self.step, self.epoch, row["loss"],
-                             row["lr"], row["grad_norm"])  # fmt: skip
+                    LOG.info(
+                        "step %d epoch %d loss %.5f lr %.3e grad_norm %.3f",
+                        self.step,
+                        self.epoch,
+                        row["loss"],
+                        row["lr"],
+                        row["grad_norm"],
+                    )
                 if self.step % loop.checkpoint_every == 0 or self.step == loop.max_steps:
                     newest = self.save_checkpoint()
             if self.step >= loop.max_steps:
@@ -270,8 +309,11 @@ class Trainer:
 
     # ----------------------------------------------------------------------------------------------------------------
     def _rng_state(self) -> Dict[str, Any]:
-        return {"generator": self.generator.get_state(), "dropout": self.dropout_state.clone(),
-                "cuda_dropout": None if self.cuda_dropout_state is None else self.cuda_dropout_state.cpu()}  # fmt: skip
+        return {
+            "generator": self.generator.get_state(),
+            "dropout": self.dropout_state.clone(),
+            "cuda_dropout": None if self.cuda_dropout_state is None else self.cuda_dropout_state.cpu(),
+        }
 
     def save_checkpoint(self) -> Optional[Path]:
         """Write the full training state (collective: every rank must call it); returns the path on rank 0."""
@@ -288,8 +330,9 @@ class Trainer:
             "rng": [{k: (v.cpu() if isinstance(v, torch.Tensor) else v) for k, v in s.items()} for s in states],
             "config": self.config.to_dict(),
         }
-        path = save_checkpoint(checkpoint_path(self.checkpoint_dir, self.step), self.net, self.ema.state_dict(),
-                               {"training": training})  # fmt: skip
+        path = save_checkpoint(
+            checkpoint_path(self.checkpoint_dir, self.step), self.net, self.ema.state_dict(), {"training": training}
+        )
         prune_checkpoints(self.checkpoint_dir, self.config.loop.keep_last)
         return path
 
@@ -298,8 +341,9 @@ class Trainer:
         if not self.info.is_main:
             return None
         with self.ema.averaged(self.net):
-            return save_checkpoint(self.output / "model.pt", self.net,
-                                   extra={"step": self.step, "training_config": self.config.to_dict()})  # fmt: skip
+            return save_checkpoint(
+                self.output / "model.pt", self.net, extra={"step": self.step, "training_config": self.config.to_dict()}
+            )
 
     def _resume(self) -> None:
         path = latest_checkpoint(self.checkpoint_dir)
@@ -307,8 +351,10 @@ class Trainer:
             return
         contents = read_checkpoint(path, map_location="cpu")
         if contents.net.config != self.net.config:
-            raise ValueError(f"resume: checkpoint {path} has model config {contents.net.config.to_dict()}, the run "
-                             f"has {self.net.config.to_dict()}")  # fmt: skip
+            raise ValueError(
+                f"resume: checkpoint {path} has model config {contents.net.config.to_dict()}, the run "
+                f"has {self.net.config.to_dict()}"
+            )
         training = contents.extra.get("training")
         if not isinstance(training, dict) or contents.ema_state is None:
             raise ValueError(f"resume: {path} is not a training checkpoint (no training state or EMA)")
@@ -332,8 +378,12 @@ class Trainer:
             if self.cuda_dropout_state is not None and mine.get("cuda_dropout") is not None:
                 self.cuda_dropout_state = mine["cuda_dropout"]
         else:
-            LOG.warning("resume: %s was written by %s ranks, this run has %d: fresh random streams, next epoch",
-                        training["world_size"], len(states), self.info.world_size)  # fmt: skip
+            LOG.warning(
+                "resume: %s was written by %s ranks, this run has %d: fresh random streams, next epoch",
+                training["world_size"],
+                len(states),
+                self.info.world_size,
+            )
             self._seed_streams(self.config.loop.seed, salt=self.step)
             self.epoch, self.batch_in_epoch = self.epoch + 1, 0
         if self.batch_in_epoch >= self.batches_per_epoch:

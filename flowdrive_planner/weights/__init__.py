@@ -23,6 +23,8 @@ def embedded_checkpoint() -> Path:
     """
     path = Path(__file__).resolve().parent / EMBEDDED_MODEL
     if not path.is_file():
-        raise FileNotFoundError(f"the embedded model {path} is missing from this installation; rebuild it "
-                                "(docs/training.md, 'The embedded model') or pass a checkpoint")  # fmt: skip
+        raise FileNotFoundError(
+            f"the embedded model {path} is missing from this installation; rebuild it "
+            "(docs/training.md, 'The embedded model') or pass a checkpoint"
+        )
     return path

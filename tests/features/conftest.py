@@ -75,8 +75,9 @@ def _random_lane(rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray, np.n
     start = rng.uniform(-45.0, 45.0, 2)
     heading = rng.uniform(-np.pi, np.pi) + np.cumsum(rng.normal(0.0, 0.05, points - 1))
     steps = rng.dirichlet(np.ones(points - 1)) * length  # irregular vertex spacing
-    centre = np.concatenate([start[None], start + np.cumsum(steps[:, None] * np.stack(
-        [np.cos(heading), np.sin(heading)], -1), axis=0)])  # fmt: skip
+    centre = np.concatenate(
+        [start[None], start + np.cumsum(steps[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1), axis=0)]
+    )
     normal = np.stack([-np.sin(heading), np.cos(heading)], -1)
     normal = np.concatenate([normal[:1], normal])
     half = rng.uniform(1.5, 2.0)
@@ -94,8 +95,9 @@ def random_world(seed: int, transform: Pose = (0.0, 0.0, 0.0), num_agents: int =
 
     ego_poses = np.zeros((frames, 3))
     ego_poses[:, 2] = np.cumsum(rng.normal(0.0, 0.03, frames)) + rng.uniform(-np.pi, np.pi)
-    ego_poses[:, :2] = rng.normal(0.0, 2.0, 2) + np.cumsum(np.stack([np.cos(ego_poses[:, 2]),
-                                                                    np.sin(ego_poses[:, 2])], -1), 0)  # fmt: skip
+    ego_poses[:, :2] = rng.normal(0.0, 2.0, 2) + np.cumsum(
+        np.stack([np.cos(ego_poses[:, 2]), np.sin(ego_poses[:, 2])], -1), 0
+    )
     ego_poses[:, :2] -= ego_poses[-1, :2] - rng.uniform(-3.0, 3.0, 2)
     ego = EgoState(
         time_s=np.arange(frames) * 0.1 + 1000.0,
@@ -119,8 +121,9 @@ def random_world(seed: int, transform: Pose = (0.0, 0.0, 0.0), num_agents: int =
     )
 
     static_poses = np.concatenate([rng.uniform(-60.0, 60.0, (8, 2)), rng.uniform(-np.pi, np.pi, (8, 1))], -1)
-    statics = StaticObjects(rng.integers(0, 4, 8), local_to_global_poses(static_poses, anchor),
-                            rng.uniform(0.2, 3.0, (8, 2)))  # fmt: skip
+    statics = StaticObjects(
+        rng.integers(0, 4, 8), local_to_global_poses(static_poses, anchor), rng.uniform(0.2, 3.0, (8, 2))
+    )
 
     roadblocks = 8
     lanes = []
@@ -132,10 +135,16 @@ def random_world(seed: int, transform: Pose = (0.0, 0.0, 0.0), num_agents: int =
             shift = np.array([400.0, 0.0])
             centre, left, right = centre + shift, left + shift, right + shift
         limit = None if rng.random() < 0.3 else float(rng.uniform(5.0, 30.0))
-        lanes.append(Lane(
-            f"lane{index}", local_to_global_points(centre, anchor), local_to_global_points(left, anchor),
-            local_to_global_points(right, anchor), f"rb{int(rng.integers(0, roadblocks))}", limit,
-        ))  # fmt: skip
+        lanes.append(
+            Lane(
+                f"lane{index}",
+                local_to_global_points(centre, anchor),
+                local_to_global_points(left, anchor),
+                local_to_global_points(right, anchor),
+                f"rb{int(rng.integers(0, roadblocks))}",
+                limit,
+            )
+        )
     lights: Dict[str, TrafficLightStatus] = {
         f"lane{i}": TrafficLightStatus(int(rng.integers(0, 4))) for i in range(num_lanes) if rng.random() < 0.5
     }

@@ -38,8 +38,9 @@ def test_agent_ahead_with_moved_and_rotated_ego(kit: SimpleNamespace, ego_pose: 
 
 
 def test_pedestrian_and_bicycle_one_hot_on_every_frame(kit: SimpleNamespace) -> None:
-    tracks = kit.agents([(5.0, 0.0, 0.0), (6.0, 0.0, 0.0)], types=[AgentType.PEDESTRIAN, AgentType.BICYCLE],
-                        num_frames=21)  # fmt: skip
+    tracks = kit.agents(
+        [(5.0, 0.0, 0.0), (6.0, 0.0, 0.0)], types=[AgentType.PEDESTRIAN, AgentType.BICYCLE], num_frames=21
+    )
     agents = build_features(Scene(kit.ego_at((0.0, 0.0, 0.0)), tracks)).neighbor_agents_past.numpy()
     np.testing.assert_array_equal(agents[0, :, AgentChannel.VEHICLE :], np.tile([0, 1, 0], (21, 1)))
     np.testing.assert_array_equal(agents[1, :, AgentChannel.VEHICLE :], np.tile([0, 0, 1], (21, 1)))
@@ -124,8 +125,7 @@ def test_velocity_is_rotated_not_made_relative(kit: SimpleNamespace) -> None:
     tracks = kit.agents([(0.0, 20.0, 0.0)], velocities=[(3.0, 4.0)])
     ego = kit.ego_at((0.0, 0.0, np.pi / 2), velocity=(10.0, 0.0))
     agents = build_features(Scene(ego, tracks)).neighbor_agents_past.numpy()
-    np.testing.assert_allclose(_current(agents)[AgentChannel.X : AgentChannel.VY + 1], [20, 0, 0, -1, 4, -3],
-                               atol=1e-5)  # fmt: skip
+    np.testing.assert_allclose(_current(agents)[AgentChannel.X : AgentChannel.VY + 1], [20, 0, 0, -1, 4, -3], atol=1e-5)
 
 
 def test_static_objects_nearest_five_with_one_hot(kit: SimpleNamespace) -> None:

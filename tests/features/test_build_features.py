@@ -47,8 +47,9 @@ def test_lanes_out_of_range_and_agents_absent_now_give_padding(kit: SimpleNamesp
     far = kit.straight_lane("far", (300.0, 0.0), (350.0, 0.0))
     valid = np.array([[True, False]])
     tracks = kit.agents([(5.0, 0.0, 0.0)], num_frames=2, valid=valid)
-    features = build_features(Scene(kit.ego_at((0.0, 0.0, 0.0)), tracks, map=MapView((far,)),
-                                    route_roadblock_ids=("rb",)))  # fmt: skip
+    features = build_features(
+        Scene(kit.ego_at((0.0, 0.0, 0.0)), tracks, map=MapView((far,)), route_roadblock_ids=("rb",))
+    )
     for name in SHAPES:
         if name != "ego_current_state":
             assert torch.count_nonzero(getattr(features, name)) == 0, name
@@ -117,8 +118,11 @@ def test_normalizer_round_trip_on_built_features(kit: SimpleNamespace) -> None:
     padding = (raw.lanes == 0).all(dim=-1)
     assert padding.any() and bool((normalized.lanes[padding] == 0).all())
     agents = raw.neighbor_agents_past[:, -1]
-    np.testing.assert_allclose(normalized.neighbor_agents_past[:, -1, 0][agents[:, 0] != 0].numpy(),
-                               ((agents[:, 0][agents[:, 0] != 0] - 10.0) / 20.0).numpy(), rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        normalized.neighbor_agents_past[:, -1, 0][agents[:, 0] != 0].numpy(),
+        ((agents[:, 0][agents[:, 0] != 0] - 10.0) / 20.0).numpy(),
+        rtol=1e-6,
+    )
 
 
 def test_batched_collate_of_built_features(kit: SimpleNamespace) -> None:
@@ -127,8 +131,7 @@ def test_batched_collate_of_built_features(kit: SimpleNamespace) -> None:
 
 
 def test_custom_sizes(kit: SimpleNamespace) -> None:
-    config = FeatureConfig(num_agents=4, history_frames=5, num_static=2, num_lanes=3, lane_points=7,
-                           num_route_lanes=1)  # fmt: skip
+    config = FeatureConfig(num_agents=4, history_frames=5, num_static=2, num_lanes=3, lane_points=7, num_route_lanes=1)
     features = build_features(kit.random_world(5), config)
     assert tuple(features.neighbor_agents_past.shape) == (4, 5, 11)
     assert tuple(features.static_objects.shape) == (2, 10)

@@ -80,8 +80,10 @@ def test_keeps_the_nearest_num_lanes(kit: SimpleNamespace) -> None:
 
 
 def test_traffic_lights_and_speed_limits(kit: SimpleNamespace) -> None:
-    lanes = [kit.straight_lane(f"l{i}", (5.0 * i + 1, 0.0), (5.0 * i + 4, 0.0), speed_limit_mps=limit)
-             for i, limit in enumerate([None, 13.4, 0.0, 20.0])]  # fmt: skip
+    lanes = [
+        kit.straight_lane(f"l{i}", (5.0 * i + 1, 0.0), (5.0 * i + 4, 0.0), speed_limit_mps=limit)
+        for i, limit in enumerate([None, 13.4, 0.0, 20.0])
+    ]
     lights = TrafficLights({"l0": TrafficLightStatus.RED, "l1": TrafficLightStatus.YELLOW, "l3": 0})  # type: ignore[dict-item]
     features = build_features(_scene(kit, lanes, traffic_lights=lights))
     lane_lights = features.lanes.numpy()[:4, :, LIGHT]
@@ -109,8 +111,10 @@ def test_prune_route_first_connected_run(route: list, present: set, expected: li
 def _route_scene(kit: SimpleNamespace, route: tuple) -> Scene:
     # Nearest first: a@rbA (2 m), b@rbX (4 m), c@rbB (6 m), d@rbA (8 m), e@rbC (10 m), f@rbB (12 m).
     specs = [("a", "rbA"), ("b", "rbX"), ("c", "rbB"), ("d", "rbA"), ("e", "rbC"), ("f", "rbB")]
-    lanes = [kit.straight_lane(name, (2.0 * i + 2, -1.0), (2.0 * i + 2, 1.0), roadblock, speed_limit_mps=float(i))
-             for i, (name, roadblock) in enumerate(specs)]  # fmt: skip
+    lanes = [
+        kit.straight_lane(name, (2.0 * i + 2, -1.0), (2.0 * i + 2, 1.0), roadblock, speed_limit_mps=float(i))
+        for i, (name, roadblock) in enumerate(specs)
+    ]
     return _scene(kit, lanes, route_roadblock_ids=route)
 
 

@@ -70,15 +70,34 @@ def random_network_features(batch: int, seed: int = 0) -> FlowDriveFeatures:
     limit = torch.zeros(batch, 70, 1)
     limit[:, :10] = 10.0
     route = (limit > 0).long()
-    return FlowDriveFeatures(ego, agents, statics, lanes, limit, limit > 0, route, torch.zeros(batch, 25, 20, 12),
-                             torch.zeros(batch, 25, 1), torch.zeros(batch, 25, 1, dtype=torch.bool))  # fmt: skip
+    return FlowDriveFeatures(
+        ego,
+        agents,
+        statics,
+        lanes,
+        limit,
+        limit > 0,
+        route,
+        torch.zeros(batch, 25, 20, 12),
+        torch.zeros(batch, 25, 1),
+        torch.zeros(batch, 25, 1, dtype=torch.bool),
+    )
 
 
 @pytest.fixture(scope="module")
 def tiny_scene() -> Tuple[FlowDriveNet, SceneContext]:
     """A small random-weight FlowDriveNet (eval mode) and the context of 2 encoded scenes."""
-    config = ModelConfig(hidden_dim=32, num_heads=2, encoder_depth=1, decoder_depth=1, mixer_token_dim=16,
-                         mixer_channel_dim=32, time_frequency_dim=64, dropout=0.0, drop_path=0.0)  # fmt: skip
+    config = ModelConfig(
+        hidden_dim=32,
+        num_heads=2,
+        encoder_depth=1,
+        decoder_depth=1,
+        mixer_token_dim=16,
+        mixer_channel_dim=32,
+        time_frequency_dim=64,
+        dropout=0.0,
+        drop_path=0.0,
+    )
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(0)
         net = FlowDriveNet(config).eval()

@@ -59,8 +59,9 @@ def test_zero_offset_config_equals_unguided_sampling(context_factory, velocity) 
     context = context_factory(2, speed=3.0)
     noise = _noise(2, 6)
     zero = GuidanceConfig(lateral_offsets_m=(0.0, 0.0, 0.0), longitudinal_factors=(1.0, 1.0))
-    assert torch.equal(sample_candidates(velocity, context, zero, noise=noise),
-                       sample_candidates(velocity, context, 6, noise=noise))  # fmt: skip
+    assert torch.equal(
+        sample_candidates(velocity, context, zero, noise=noise), sample_candidates(velocity, context, 6, noise=noise)
+    )
 
 
 @pytest.mark.parametrize("schedule", ["uniform", "official"])
@@ -80,8 +81,9 @@ def test_branching_evaluates_fewer_rows_before_the_injection(context_factory, ve
         rows.append(x.shape[0])
         return velocity(x, t, c)
 
-    sample_candidates(counting, context_factory(2), GuidanceConfig(), mode="branching",
-                      generator=torch.Generator().manual_seed(0))  # fmt: skip
+    sample_candidates(
+        counting, context_factory(2), GuidanceConfig(), mode="branching", generator=torch.Generator().manual_seed(0)
+    )
     assert rows == [2 * 6] * 4 + [2 * 30] * 4
 
 

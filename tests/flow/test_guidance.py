@@ -113,8 +113,9 @@ def test_longitudinal_stretch_moves_point_k_by_length_times_f_minus_1_times_k_ov
 
 
 def test_lane_direction_uses_per_point_tangents_tensor_or_function() -> None:
-    config = GuidanceConfig(lateral_offsets_m=(4.0,), longitudinal_factors=(1.0,), direction="lane",
-                            speed_attenuation=False)  # fmt: skip
+    config = GuidanceConfig(
+        lateral_offsets_m=(4.0,), longitudinal_factors=(1.0,), direction="lane", speed_attenuation=False
+    )
     ego_state, ego_pose = _ego(2)
     angles = torch.linspace(0.0, math.pi / 2, 40)
     tangents = torch.stack((angles.cos(), angles.sin()), dim=-1)[None].repeat(2, 1, 1) * 3.0  # not unit length

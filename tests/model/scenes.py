@@ -12,8 +12,9 @@ from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.model import FlowDriveNet, ModelConfig
 
 
-def random_scene(seed: int, num_agents: int = 12, num_static: int = 3, num_lanes: int = 30,
-                 first_agent: bool = True) -> FlowDriveFeatures:  # fmt: skip
+def random_scene(
+    seed: int, num_agents: int = 12, num_static: int = 3, num_lanes: int = 30, first_agent: bool = True
+) -> FlowDriveFeatures:
     """One unbatched scene in raw units: valid elements first, zero padding after; some agents miss early frames,
     some lanes have padded trailing points. ``first_agent=False`` empties neighbour slot 0."""
     rng = np.random.default_rng(seed)
@@ -28,8 +29,12 @@ def random_scene(seed: int, num_agents: int = 12, num_static: int = 3, num_lanes
         steps = np.arange(21)[:, None] * 0.1 * speed * np.array([np.cos(heading), np.sin(heading)])
         first_frame = int(rng.integers(0, 6))
         agents[i, first_frame:, 0:2] = (start + steps)[first_frame:]
-        agents[i, first_frame:, 2:6] = (np.cos(heading), np.sin(heading),
-                                        speed * np.cos(heading), speed * np.sin(heading))  # fmt: skip
+        agents[i, first_frame:, 2:6] = (
+            np.cos(heading),
+            np.sin(heading),
+            speed * np.cos(heading),
+            speed * np.sin(heading),
+        )
         agents[i, first_frame:, 6:8] = (rng.uniform(1.5, 2.5), rng.uniform(3.5, 6.0))
         agents[i, first_frame:, 8 + int(rng.integers(0, 3))] = 1.0
     if not first_agent:
@@ -59,16 +64,25 @@ def random_scene(seed: int, num_agents: int = 12, num_static: int = 3, num_lanes
     speed_limit[has_limit] = rng.uniform(8, 25, size=int(has_limit.sum()))
     is_route = np.zeros((70, 1), np.int64)
     is_route[:num_lanes, 0] = rng.uniform(size=num_lanes) > 0.5
-    return FlowDriveFeatures.from_official_dict({
-        "ego_current_state": ego, "neighbor_agents_past": agents, "static_objects": statics, "lanes": lanes,
-        "lanes_speed_limit": speed_limit, "lanes_has_speed_limit": has_limit, "lanes_is_route": is_route,
-    })  # fmt: skip
+    return FlowDriveFeatures.from_official_dict(
+        {
+            "ego_current_state": ego,
+            "neighbor_agents_past": agents,
+            "static_objects": statics,
+            "lanes": lanes,
+            "lanes_speed_limit": speed_limit,
+            "lanes_has_speed_limit": has_limit,
+            "lanes_is_route": is_route,
+        }
+    )
 
 
 def scene_batch(seeds: range, **kwargs: object) -> FlowDriveFeatures:
     """Scenes of different sizes (agents, statics, lanes vary with the seed) collated into one batch."""
-    scenes = [random_scene(s, num_agents=3 + 5 * s % 30, num_static=s % 6, num_lanes=10 + 13 * s % 60, **kwargs)
-              for s in seeds]  # type: ignore[arg-type]  # fmt: skip
+    scenes = [
+        random_scene(s, num_agents=3 + 5 * s % 30, num_static=s % 6, num_lanes=10 + 13 * s % 60, **kwargs)
+        for s in seeds
+    ]  # type: ignore[arg-type]
     return FlowDriveFeatures.collate(scenes)
 
 

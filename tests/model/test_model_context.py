@@ -142,8 +142,12 @@ def test_training_gradients_flow_through_the_cache() -> None:
     velocity.square().mean().backward()
     cross = net.decoder.blocks[0].cross_attn.in_proj_weight.grad
     assert cross is not None and cross[192:].abs().sum() > 0  # key/value rows, used only via the cache
-    for parameter in (net.encoder.lane_encoder.is_route_emb.weight, net.encoder.neighbor_encoder.type_emb.weight,
-                      net.encoder.pos_emb.weight, net.decoder.pos_emb):  # fmt: skip
+    for parameter in (
+        net.encoder.lane_encoder.is_route_emb.weight,
+        net.encoder.neighbor_encoder.type_emb.weight,
+        net.encoder.pos_emb.weight,
+        net.decoder.pos_emb,
+    ):
         assert parameter.grad is not None and parameter.grad.abs().sum() > 0
 
 

@@ -28,8 +28,10 @@ def checkpoint_path(reference_dir: Path) -> Path:
 def param_order(reference_dir: Path) -> List[Tuple[str, str, Tuple[int, ...]]]:
     lines = (reference_dir / "param_order.tsv").read_text().splitlines()[1:]
     rows = [line.split("\t") for line in lines if line.strip()]
-    return [(module, name, tuple(int(s) for s in shape.strip("()").split(",") if s.strip()))
-            for module, _, name, shape in rows]  # fmt: skip
+    return [
+        (module, name, tuple(int(s) for s in shape.strip("()").split(",") if s.strip()))
+        for module, _, name, shape in rows
+    ]
 
 
 def test_registration_order_equals_official(reference_dir: Path) -> None:

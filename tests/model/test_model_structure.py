@@ -52,8 +52,12 @@ def test_official_initialisation() -> None:
     # attention input projection: one xavier draw over [3D, D]
     assert enc.fusion.blocks[0].attn.in_proj_weight.abs().max() <= math.sqrt(6.0 / (576 + 192))
     # N(0, 0.02) pieces
-    for tensor in (enc.neighbor_encoder.type_emb.weight, enc.lane_encoder.is_route_emb.weight,
-                   dec.t_embedder.mlp[0].weight, dec.pos_emb):  # fmt: skip
+    for tensor in (
+        enc.neighbor_encoder.type_emb.weight,
+        enc.lane_encoder.is_route_emb.weight,
+        dec.t_embedder.mlp[0].weight,
+        dec.pos_emb,
+    ):
         assert 0.012 < tensor.std().item() < 0.028
     # not adaLN-Zero by default
     assert dec.blocks[0].adaLN_modulation[1].weight.abs().sum() > 0

@@ -81,8 +81,9 @@ class DevkitLane:
 class DevkitBlock:
     """A roadblock or roadblock connector: interior lanes, polygon, block-level edges."""
 
-    def __init__(self, block_id: str, lanes: Sequence[DevkitLane], world: DevkitMap,
-                 polygon: Optional[Polygon] = None) -> None:  # fmt: skip
+    def __init__(
+        self, block_id: str, lanes: Sequence[DevkitLane], world: DevkitMap, polygon: Optional[Polygon] = None
+    ) -> None:
         self.id = block_id
         self.interior_edges = list(lanes)
         self.world = world
@@ -152,8 +153,9 @@ class DevkitMap(MockAbstractMap):
             return [block for block in self.blocks.values() if block.id in self.connector_blocks]
         return []
 
-    def get_proximal_map_objects(self, point: Point2D, radius: float,
-                                 layers: List[SemanticMapLayer]) -> Dict[SemanticMapLayer, List[object]]:  # fmt: skip
+    def get_proximal_map_objects(
+        self, point: Point2D, radius: float, layers: List[SemanticMapLayer]
+    ) -> Dict[SemanticMapLayer, List[object]]:
         self.calls["get_proximal_map_objects"] += 1
         window = box(point.x - radius, point.y - radius, point.x + radius, point.y + radius)
         result: Dict[SemanticMapLayer, List[object]] = defaultdict(list)
@@ -179,8 +181,17 @@ class DevkitMap(MockAbstractMap):
         return objects[index].id, float(distances[index])  # type: ignore[attr-defined]
 
 
-def _straight_lane(lane_id: str, x0: float, x1: float, index: int, block: str, limit: Optional[float],
-                   successors: Tuple[str, ...], predecessors: Tuple[str, ...], connector: bool) -> Lane:  # fmt: skip
+def _straight_lane(
+    lane_id: str,
+    x0: float,
+    x1: float,
+    index: int,
+    block: str,
+    limit: Optional[float],
+    successors: Tuple[str, ...],
+    predecessors: Tuple[str, ...],
+    connector: bool,
+) -> Lane:
     xs = np.linspace(x0, x1, int(np.rint(x1 - x0)) + 1)
     low = (index - 1) * LANE_WIDTH
     return Lane(
@@ -201,16 +212,25 @@ def road_lanes() -> Tuple[Lane, ...]:
     lanes = []
     for index in range(2):
         lanes.append(_straight_lane(f"l0_{index}", -30, 30, index, "rb0", 13.0, (f"c1_{index}",), (), False))
-        lanes.append(_straight_lane(f"c1_{index}", 30, 50, index, "rbc1", 13.0, (f"l2_{index}",), (f"l0_{index}",),
-                                    True))  # fmt: skip
+        lanes.append(
+            _straight_lane(f"c1_{index}", 30, 50, index, "rbc1", 13.0, (f"l2_{index}",), (f"l0_{index}",), True)
+        )
         limit = 13.0 if index == 0 else None
         lanes.append(_straight_lane(f"l2_{index}", 50, 110, index, "rb2", limit, (), (f"c1_{index}",), False))
     return tuple(lanes)
 
 
 # ------------------------------------------------------------------------------------------------------------------
-def ego_state(x: float, y: float, heading: float, vx: float, time_us: int, ax: float = 0.0,
-              yaw_rate: float = 0.0, steering: float = 0.0) -> DevkitEgoState:  # fmt: skip
+def ego_state(
+    x: float,
+    y: float,
+    heading: float,
+    vx: float,
+    time_us: int,
+    ax: float = 0.0,
+    yaw_rate: float = 0.0,
+    steering: float = 0.0,
+) -> DevkitEgoState:
     """A devkit ego state at the rear axle (Pacifica), body-frame velocity (vx, 0)."""
     return DevkitEgoState.build_from_rear_axle(
         rear_axle_pose=StateSE2(x, y, heading),
@@ -223,19 +243,34 @@ def ego_state(x: float, y: float, heading: float, vx: float, time_us: int, ax: f
     )
 
 
-def agent(token: str, x: float, y: float, heading: float, vx: float, vy: float,
-          kind: TrackedObjectType = TrackedObjectType.VEHICLE, width: float = 2.0, length: float = 4.5,
-          time_us: int = 0) -> Agent:  # fmt: skip
+def agent(
+    token: str,
+    x: float,
+    y: float,
+    heading: float,
+    vx: float,
+    vy: float,
+    kind: TrackedObjectType = TrackedObjectType.VEHICLE,
+    width: float = 2.0,
+    length: float = 4.5,
+    time_us: int = 0,
+) -> Agent:
     """A devkit agent (box centre pose, world velocity)."""
-    return Agent(kind, OrientedBox(StateSE2(x, y, heading), length, width, 1.5), StateVector2D(vx, vy),
-                 SceneObjectMetadata(time_us, token, None, token))  # fmt: skip
+    return Agent(
+        kind,
+        OrientedBox(StateSE2(x, y, heading), length, width, 1.5),
+        StateVector2D(vx, vy),
+        SceneObjectMetadata(time_us, token, None, token),
+    )
 
 
-def static_object(token: str, x: float, y: float, kind: TrackedObjectType, width: float = 0.5,
-                  length: float = 0.5) -> StaticObject:  # fmt: skip
+def static_object(
+    token: str, x: float, y: float, kind: TrackedObjectType, width: float = 0.5, length: float = 0.5
+) -> StaticObject:
     """A devkit static object."""
-    return StaticObject(kind, OrientedBox(StateSE2(x, y, 0.0), length, width, 1.0),
-                        SceneObjectMetadata(0, token, None, token))  # fmt: skip
+    return StaticObject(
+        kind, OrientedBox(StateSE2(x, y, 0.0), length, width, 1.0), SceneObjectMetadata(0, token, None, token)
+    )
 
 
 def detections(objects: Sequence[object]) -> DetectionsTracks:
@@ -247,8 +282,9 @@ class RoadScenario(MockAbstractScenario):
     """The devkit's mock scenario (ego straight along +x at 8 m/s, 0.1 s steps) on the test road, with a route,
     a red light on ``c1_0`` and two vehicles ahead (each frame), instead of the mock's empty map."""
 
-    def __init__(self, route: Sequence[str] = ("rb0", "rbc1", "rb2"), start_x: float = 0.0,
-                 future_iterations: int = 60) -> None:  # fmt: skip
+    def __init__(
+        self, route: Sequence[str] = ("rb0", "rbc1", "rb2"), start_x: float = 0.0, future_iterations: int = 60
+    ) -> None:
         super().__init__(
             time_step=0.1,
             number_of_past_iterations=25,
@@ -262,11 +298,15 @@ class RoadScenario(MockAbstractScenario):
         frames = []
         for state in self._ego_states:
             t = state.time_point.time_s - self._ego_states[self._current_iteration].time_point.time_s
-            frames.append(detections([
-                agent("lead", start_x + 20.0 + 5.0 * t, -LANE_WIDTH / 2, 0.0, 5.0, 0.0),
-                agent("left", start_x + 5.0 + 8.0 * t, LANE_WIDTH / 2, 0.0, 8.0, 0.0),
-                static_object("cone", start_x + 40.0, LANE_WIDTH - 0.3, TrackedObjectType.TRAFFIC_CONE),
-            ]))  # fmt: skip
+            frames.append(
+                detections(
+                    [
+                        agent("lead", start_x + 20.0 + 5.0 * t, -LANE_WIDTH / 2, 0.0, 5.0, 0.0),
+                        agent("left", start_x + 5.0 + 8.0 * t, LANE_WIDTH / 2, 0.0, 8.0, 0.0),
+                        static_object("cone", start_x + 40.0, LANE_WIDTH - 0.3, TrackedObjectType.TRAFFIC_CONE),
+                    ]
+                )
+            )
         self._tracked_objects = frames
 
     @property
@@ -290,6 +330,7 @@ def simulation_input(scenario: MockAbstractScenario) -> Tuple[PlannerInput, Plan
     buffer.append(scenario.initial_ego_state, scenario.initial_tracked_objects)
     iteration = SimulationIteration(scenario.get_time_point(0), 0)
     lights = list(scenario.get_traffic_light_status_at_iteration(0))
-    initialization = PlannerInitialization(scenario.get_route_roadblock_ids(), scenario.get_mission_goal(),
-                                           scenario.map_api)  # fmt: skip
+    initialization = PlannerInitialization(
+        scenario.get_route_roadblock_ids(), scenario.get_mission_goal(), scenario.map_api
+    )
     return PlannerInput(iteration, buffer, lights), initialization

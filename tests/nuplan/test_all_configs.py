@@ -45,8 +45,10 @@ from tests.config_catalog import (
 )
 
 DEVKIT_CONFIG = Path(devkit_script.__file__).resolve().parent / "config"
-SEARCHPATH = ("hydra.searchpath=[pkg://flowdrive_planner.config,pkg://nuplan.planning.script.config.common,"
-              "pkg://nuplan.planning.script.experiments]")  # fmt: skip
+SEARCHPATH = (
+    "hydra.searchpath=[pkg://flowdrive_planner.config,pkg://nuplan.planning.script.config.common,"
+    "pkg://nuplan.planning.script.experiments]"
+)
 # default_training leaves these groups mandatory (???); a composition of one of our groups fills the others (None:
 # dropped; the devkit's one splitter lists every nuPlan log and takes seconds to load)
 TRAINING_BASE = {"splitter": None, "objective": "[imitation_objective]", "training_metric": "[avg_heading_error]"}

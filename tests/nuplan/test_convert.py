@@ -37,8 +37,10 @@ T0 = 1_600_000_000_000_000  # [us]
 
 
 def _history(frames: int = 22, speed: float = 8.0, y: float = -LANE_WIDTH / 2):
-    return [ego_state(speed * (k - frames + 1) * 0.1, y, 0.0, speed, T0 + k * 100_000, ax=0.5, yaw_rate=0.01)
-            for k in range(frames)]  # fmt: skip
+    return [
+        ego_state(speed * (k - frames + 1) * 0.1, y, 0.0, speed, T0 + k * 100_000, ax=0.5, yaw_rate=0.01)
+        for k in range(frames)
+    ]
 
 
 # ------------------------------------------------------------------------------------------------------------------
@@ -56,11 +58,13 @@ def test_ego_history_keeps_the_last_frames_relative_times_and_body_quantities() 
 
 def test_agents_are_ordered_by_first_appearance_with_validity_and_world_velocity() -> None:
     frames = [detections([agent("a", 10.0 + k, 0.0, 0.1, 5.0, 1.0)]) for k in range(3)]
-    frames[2] = detections([
-        agent("a", 12.0, 0.0, 0.1, 5.0, 1.0),
-        agent("p", 3.0, 4.0, 1.0, 0.0, 1.2, kind=TrackedObjectType.PEDESTRIAN, width=0.6, length=0.7),
-        static_object("cone", 7.0, 1.0, TrackedObjectType.TRAFFIC_CONE),
-    ])  # fmt: skip
+    frames[2] = detections(
+        [
+            agent("a", 12.0, 0.0, 0.1, 5.0, 1.0),
+            agent("p", 3.0, 4.0, 1.0, 0.0, 1.2, kind=TrackedObjectType.PEDESTRIAN, width=0.6, length=0.7),
+            static_object("cone", 7.0, 1.0, TrackedObjectType.TRAFFIC_CONE),
+        ]
+    )
     tracks = agents_from_observations(frames, frames=21)
     assert tracks.track_ids == ("a", "p")
     assert tracks.types.tolist() == [AgentType.VEHICLE, AgentType.PEDESTRIAN]
@@ -83,9 +87,13 @@ def _light(status: TrafficLightStatusType, lane_id: int) -> TrafficLightStatusDa
 
 
 def test_traffic_lights_keep_green_and_red_only_and_red_wins() -> None:
-    data = [_light(TrafficLightStatusType.GREEN, 1), _light(TrafficLightStatusType.YELLOW, 2),
-            _light(TrafficLightStatusType.UNKNOWN, 3), _light(TrafficLightStatusType.GREEN, 4),
-            _light(TrafficLightStatusType.RED, 4)]  # fmt: skip
+    data = [
+        _light(TrafficLightStatusType.GREEN, 1),
+        _light(TrafficLightStatusType.YELLOW, 2),
+        _light(TrafficLightStatusType.UNKNOWN, 3),
+        _light(TrafficLightStatusType.GREEN, 4),
+        _light(TrafficLightStatusType.RED, 4),
+    ]
     lights = traffic_lights_from_data(iter(data))
     assert lights.status == {"1": TrafficLightStatus.GREEN, "4": TrafficLightStatus.RED}
     assert lights.status_of("2") == TrafficLightStatus.UNKNOWN
@@ -154,8 +162,9 @@ def test_route_correction_cuts_a_loop_through_an_overlapping_connector() -> None
     from shapely.geometry import box
 
     # rb2 links to a second connector block that covers the same intersection area as rbc1 (a U-turn back).
-    world = DevkitMap(road_lanes(), extra_links={"rb2": ["loop"]},
-                      extra_blocks={"loop": (box(32.0, -3.5, 48.0, 3.5), True)})  # fmt: skip
+    world = DevkitMap(
+        road_lanes(), extra_links={"rb2": ["loop"]}, extra_blocks={"loop": (box(32.0, -3.5, 48.0, 3.5), True)}
+    )
     scene = SceneConverter().build(_history(3), [detections([])] * 3, None, world, ["rb0", "rbc1", "rb2", "loop"])
     assert scene.route_roadblock_ids == ("rb0", "rbc1", "rb2")
 

@@ -38,8 +38,9 @@ def test_scenario_and_simulation_features_of_one_frame_are_equal() -> None:
 
 def test_the_feature_survives_the_devkit_cache_format_and_collates() -> None:
     feature = FlowDriveFeatureBuilder().get_features_from_scenario(RoadScenario())
-    restored = FlowDriveModelFeature.deserialize(pickle.loads(gzip.decompress(gzip.compress(
-        pickle.dumps(feature.serialize())))))  # fmt: skip
+    restored = FlowDriveModelFeature.deserialize(
+        pickle.loads(gzip.decompress(gzip.compress(pickle.dumps(feature.serialize()))))
+    )
     _assert_equal(feature, restored)
     batch = FlowDriveModelFeature.collate([feature.to_feature_tensor(), restored])
     assert batch.is_batched and batch.batch_size == 2

@@ -31,10 +31,18 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     from flowdrive_planner.nuplan.splitter import FractionSplitter
 
     config_dir = str(Path(devkit_script.__file__).parent / "config" / "training")
-    searchpath = ("hydra.searchpath=[pkg://flowdrive_planner.config, pkg://nuplan.planning.script.config.common, "
-                  "pkg://nuplan.planning.script.experiments]")  # fmt: skip
-    overrides = ["+training=training_flow_drive_model", searchpath, "splitter=synthetic",
-                 "model.network.hidden_dim=32", "model.network.num_heads=2", "model.network.num_agents=8"]  # fmt: skip
+    searchpath = (
+        "hydra.searchpath=[pkg://flowdrive_planner.config, pkg://nuplan.planning.script.config.common, "
+        "pkg://nuplan.planning.script.experiments]"
+    )
+    overrides = [
+        "+training=training_flow_drive_model",
+        searchpath,
+        "splitter=synthetic",
+        "model.network.hidden_dim=32",
+        "model.network.num_heads=2",
+        "model.network.num_agents=8",
+    ]
     with initialize_config_dir(config_dir=config_dir, version_base=None):
         cfg = compose("default_training", overrides=overrides)
     assert cfg.py_func == "train" and cfg.objective_aggregate_mode == "mean"

@@ -36,8 +36,17 @@ from flowdrive_planner.training.dataset import TrainingBatch
 from flowdrive_planner.training.trainer import Trainer, future_to_state
 from tests.nuplan.devkit_world import RoadScenario, simulation_input
 
-SMALL = {"hidden_dim": 32, "num_heads": 2, "encoder_depth": 1, "decoder_depth": 1, "mixer_token_dim": 16,
-         "mixer_channel_dim": 32, "time_frequency_dim": 64, "dropout": 0.0, "drop_path": 0.0}  # fmt: skip
+SMALL = {
+    "hidden_dim": 32,
+    "num_heads": 2,
+    "encoder_depth": 1,
+    "decoder_depth": 1,
+    "mixer_token_dim": 16,
+    "mixer_channel_dim": 32,
+    "time_frequency_dim": 64,
+    "dropout": 0.0,
+    "drop_path": 0.0,
+}
 PL2 = int(pl.__version__.split(".")[0]) >= 2
 Batch = Tuple[Dict[str, Any], Dict[str, Any], List[Any]]
 
@@ -66,8 +75,11 @@ def batch() -> Batch:
     scenarios = [RoadScenario(start_x=x) for x in (-10.0, 0.0, 10.0)]
     features = [feature_builder.get_features_from_scenario(s).to_feature_tensor() for s in scenarios]
     targets = [target_builder.get_targets(s).to_feature_tensor() for s in scenarios]
-    return ({FEATURE_KEY: FlowDriveModelFeature.collate(features)},
-            {TRAJECTORY_KEY: Trajectory.collate(targets)}, scenarios)  # type: ignore[arg-type]  # fmt: skip
+    return (
+        {FEATURE_KEY: FlowDriveModelFeature.collate(features)},
+        {TRAJECTORY_KEY: Trajectory.collate(targets)},
+        scenarios,
+    )  # type: ignore[arg-type]
 
 
 def _future(batch: Batch) -> torch.Tensor:
@@ -90,8 +102,9 @@ def test_training_forward_and_objective_give_our_trainers_loss(batch: Batch) -> 
     reference_generator = _copy(objective.training_generator())
     features = batch[0][FEATURE_KEY].to_features()
     config = types.SimpleNamespace(augmentation=AugmentationConfig(), loop=types.SimpleNamespace(time_sampling="grid"))
-    trainer_stub = types.SimpleNamespace(device=torch.device("cpu"), net=model.net, model=model.net,
-                                         generator=reference_generator, config=config)  # fmt: skip
+    trainer_stub = types.SimpleNamespace(
+        device=torch.device("cpu"), net=model.net, model=model.net, generator=reference_generator, config=config
+    )
     training_batch = TrainingBatch(features, _future(batch), ("a", "b", "c"), torch.arange(3))
     expected = Trainer.loss(trainer_stub, training_batch)  # type: ignore[arg-type]
     loss = objective.compute(predictions, batch[1], batch[2])
@@ -113,8 +126,9 @@ def test_the_loss_is_the_closed_form_at_given_noise_and_times(batch: Batch) -> N
     x_t = (1.0 - t[:, None, None]) * noise + t[:, None, None] * x
     velocity = model.net(flow_input.features, x_t, t)
     torch.testing.assert_close(terms.loss, torch.mean((velocity - (x - noise)) ** 2))
-    torch.testing.assert_close(terms.loss, flow_matching_loss(model.net, model.net.encode(flow_input.features), x,
-                                                              noise=noise, t=t))  # fmt: skip
+    torch.testing.assert_close(
+        terms.loss, flow_matching_loss(model.net, model.net.encode(flow_input.features), x, noise=noise, t=t)
+    )
 
 
 def test_scenario_type_weights_scale_each_samples_squared_error(batch: Batch) -> None:
@@ -227,8 +241,9 @@ def test_bad_settings_name_the_field() -> None:
 # --------------------------------------------------------------------------------------------------------------------
 def _lightning_module(model: FlowDriveModel) -> LightningModuleWrapper:
     optimizer = OmegaConf.create({"_target_": "torch.optim.Adam", "_convert_": "all", "lr": 1e-3})
-    return LightningModuleWrapper(model=model, objectives=[FlowMatchingObjective({})], metrics=[], batch_size=3,
-                                  optimizer=optimizer)  # fmt: skip
+    return LightningModuleWrapper(
+        model=model, objectives=[FlowMatchingObjective({})], metrics=[], batch_size=3, optimizer=optimizer
+    )
 
 
 def _outputs(net: Any, batch: Batch) -> torch.Tensor:
@@ -251,27 +266,36 @@ def test_a_lightning_state_dict_loads_through_load_network(batch: Batch, tmp_pat
     with ema.averaged(model.net):
         averaged = _outputs(model.net, batch)
     assert not torch.allclose(raw, averaged)
-    checkpoint: Dict[str, Any] = {"epoch": 1, "global_step": 3, "pytorch-lightning_version": pl.__version__,
-                                  "state_dict": module.state_dict(),
-                                  "hyper_parameters": dict(module.hparams)}  # fmt: skip
+    checkpoint: Dict[str, Any] = {
+        "epoch": 1,
+        "global_step": 3,
+        "pytorch-lightning_version": pl.__version__,
+        "state_dict": module.state_dict(),
+        "hyper_parameters": dict(module.hparams),
+    }
     unsafe = tmp_path / "unsafe.ckpt"
     torch.save(checkpoint, unsafe)
     clear_network_cache()
     with pytest.raises(CheckpointError, match="weights_only=True"):
         load_network(str(unsafe), "lightning", torch.device("cpu"), None)
     dropped = sanitize_lightning_checkpoint(checkpoint)
-    assert dropped == ["hyper_parameters['objectives'][0] (flowdrive_planner.nuplan.flow_objective."
-                       "FlowMatchingObjective)"]  # fmt: skip
-    assert checkpoint["hyper_parameters"]["optimizer"] == {"_target_": "torch.optim.Adam", "_convert_": "all",
-                                                           "lr": 1e-3}  # fmt: skip
+    assert dropped == [
+        "hyper_parameters['objectives'][0] (flowdrive_planner.nuplan.flow_objective.FlowMatchingObjective)"
+    ]
+    assert checkpoint["hyper_parameters"]["optimizer"] == {
+        "_target_": "torch.optim.Adam",
+        "_convert_": "all",
+        "lr": 1e-3,
+    }
     path = tmp_path / "epoch=1.ckpt"
     torch.save(checkpoint, path)
     net = load_network(str(path), "lightning", torch.device("cpu"), None)
     assert net.config == model.net.config and not net.training
     torch.testing.assert_close(_outputs(net, batch), averaged, rtol=0, atol=0)  # the EMA weights by default
     converted = convert_lightning_checkpoint(path, tmp_path / "raw.pt", use_ema=False)
-    torch.testing.assert_close(_outputs(load_network(str(converted), "flowdrive", torch.device("cpu"), None), batch),
-                               raw, rtol=0, atol=0)  # fmt: skip
+    torch.testing.assert_close(
+        _outputs(load_network(str(converted), "flowdrive", torch.device("cpu"), None), batch), raw, rtol=0, atol=0
+    )
     # the devkit's own loader path (ml_planner) accepts the sanitized file and restores the model
     restored = LightningModuleWrapper.load_from_checkpoint(str(path), model=_model(seed=1)).model
     torch.testing.assert_close(_outputs(restored.net, batch), raw, rtol=0, atol=0)
@@ -296,12 +320,24 @@ def _identity(item: Any) -> Any:
 
 def _trainer(max_steps: int, callbacks: List[pl.Callback]) -> pl.Trainer:
     if PL2:
-        options: Dict[str, Any] = {"enable_checkpointing": False, "enable_progress_bar": False,
-                                   "enable_model_summary": False, "accelerator": "cpu", "devices": 1}  # fmt: skip
+        options: Dict[str, Any] = {
+            "enable_checkpointing": False,
+            "enable_progress_bar": False,
+            "enable_model_summary": False,
+            "accelerator": "cpu",
+            "devices": 1,
+        }
     else:
         options = {"checkpoint_callback": False, "progress_bar_refresh_rate": 0, "weights_summary": None}
-    return pl.Trainer(max_steps=max_steps, max_epochs=1, logger=False, num_sanity_val_steps=0, limit_val_batches=1,
-                      callbacks=callbacks, **options)  # fmt: skip
+    return pl.Trainer(
+        max_steps=max_steps,
+        max_epochs=1,
+        logger=False,
+        num_sanity_val_steps=0,
+        limit_val_batches=1,
+        callbacks=callbacks,
+        **options,
+    )
 
 
 def test_lightning_fit_with_the_ema_callback_saves_a_checkpoint_the_planner_loads(batch: Batch, tmp_path: Path) -> None:
@@ -330,8 +366,12 @@ def test_lightning_fit_with_the_ema_callback_saves_a_checkpoint_the_planner_load
     else:  # Lightning 1.x checkpoints need the trusted conversion
         with pytest.raises(CheckpointError, match="convert_lightning_checkpoint"):
             load_network(str(path), "lightning", torch.device("cpu"), None)
-        net = load_network(str(convert_lightning_checkpoint(path, tmp_path / "fit.pt", trusted=True)), "flowdrive",
-                           torch.device("cpu"), None)  # fmt: skip
+        net = load_network(
+            str(convert_lightning_checkpoint(path, tmp_path / "fit.pt", trusted=True)),
+            "flowdrive",
+            torch.device("cpu"),
+            None,
+        )
     torch.testing.assert_close(_outputs(net, batch), averaged, rtol=0, atol=0)
     clear_network_cache()
     # resume: a fresh module restores the EMA from the model's extra state when the callback attaches it

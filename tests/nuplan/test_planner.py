@@ -22,8 +22,17 @@ from tests.nuplan.devkit_world import RoadScenario, simulation_input
 
 
 def _small_config() -> ModelConfig:
-    return ModelConfig(hidden_dim=32, num_heads=2, encoder_depth=1, decoder_depth=1, mixer_token_dim=16,
-                       mixer_channel_dim=32, time_frequency_dim=64, dropout=0.0, drop_path=0.0)  # fmt: skip
+    return ModelConfig(
+        hidden_dim=32,
+        num_heads=2,
+        encoder_depth=1,
+        decoder_depth=1,
+        mixer_token_dim=16,
+        mixer_channel_dim=32,
+        time_frequency_dim=64,
+        dropout=0.0,
+        drop_path=0.0,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -149,10 +158,17 @@ def test_the_planner_drives_a_closed_loop_in_the_devkit_simulation(checkpoint: P
 
     scenario = RoadScenario(future_iterations=16)
     tracker = LQRTracker(
-        q_longitudinal=[10.0], r_longitudinal=[1.0], q_lateral=[1.0, 10.0, 0.0], r_lateral=[1.0],
-        discretization_time=0.1, tracking_horizon=10, jerk_penalty=1e-4, curvature_rate_penalty=1e-2,
-        stopping_proportional_gain=0.5, stopping_velocity=0.2,
-    )  # fmt: skip
+        q_longitudinal=[10.0],
+        r_longitudinal=[1.0],
+        q_lateral=[1.0, 10.0, 0.0],
+        r_lateral=[1.0],
+        discretization_time=0.1,
+        tracking_horizon=10,
+        jerk_penalty=1e-4,
+        curvature_rate_penalty=1e-2,
+        stopping_proportional_gain=0.5,
+        stopping_velocity=0.2,
+    )
     controller = TwoStageController(scenario, tracker, KinematicBicycleModel(get_pacifica_parameters()))
     clock = StepSimulationTimeController(scenario)
     setup = SimulationSetup(clock, TracksObservation(scenario), controller, scenario)

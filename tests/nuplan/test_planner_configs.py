@@ -19,15 +19,19 @@ from flowdrive_planner.planning import CoreConfig
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 PLANNER_CONFIGS = sorted(path.stem for path in (CONFIG_DIR / "planner").glob("*.yaml"))
 SIMULATION_DIR = str(Path(devkit_script.__file__).parent / "config" / "simulation")
-SEARCHPATH = ("hydra.searchpath=[pkg://flowdrive_planner.config, pkg://nuplan.planning.script.config.common, "
-              "pkg://nuplan.planning.script.experiments]")  # fmt: skip
+SEARCHPATH = (
+    "hydra.searchpath=[pkg://flowdrive_planner.config, pkg://nuplan.planning.script.config.common, "
+    "pkg://nuplan.planning.script.experiments]"
+)
 EXPECTED_MODE = {"flow_drive": "flowdrive", "flow_drive_star": "flowdrive_star"}
 
 
 def _compose(name: str, *overrides: str):  # type: ignore[no-untyped-def]
     with initialize_config_dir(config_dir=SIMULATION_DIR, version_base=None):
-        return compose("default_simulation", overrides=["+simulation=closed_loop_nonreactive_agents",
-                                                        f"planner={name}", SEARCHPATH, *overrides])  # fmt: skip
+        return compose(
+            "default_simulation",
+            overrides=["+simulation=closed_loop_nonreactive_agents", f"planner={name}", SEARCHPATH, *overrides],
+        )
 
 
 def test_both_planner_configs_are_shipped() -> None:
@@ -54,8 +58,11 @@ def test_planner_config_composes_and_builds_through_the_devkit_builder(name: str
 
 
 def test_command_line_overrides_reach_the_nested_core_settings() -> None:
-    cfg = _compose("flow_drive_star", "planner.flow_drive_star.core.sampling.num_steps=4",
-                   "planner.flow_drive_star.conversion.keep_yellow_lights=true")  # fmt: skip
+    cfg = _compose(
+        "flow_drive_star",
+        "planner.flow_drive_star.core.sampling.num_steps=4",
+        "planner.flow_drive_star.conversion.keep_yellow_lights=true",
+    )
     from hydra.utils import instantiate
 
     planner = instantiate(cfg.planner.flow_drive_star)

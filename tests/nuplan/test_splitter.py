@@ -23,8 +23,11 @@ def _scenarios(logs: int, per_log: int = 2) -> List[Any]:
 
 
 def _splits(splitter: FractionSplitter, scenarios: List[Any]) -> List[List[Any]]:
-    return [splitter.get_train_samples(scenarios, None), splitter.get_val_samples(scenarios, None),  # type: ignore[arg-type]
-            splitter.get_test_samples(scenarios, None)]  # type: ignore[arg-type]  # fmt: skip
+    return [
+        splitter.get_train_samples(scenarios, None),
+        splitter.get_val_samples(scenarios, None),  # type: ignore[arg-type]
+        splitter.get_test_samples(scenarios, None),
+    ]  # type: ignore[arg-type]
 
 
 def test_the_split_is_disjoint_complete_and_keeps_logs_together() -> None:

@@ -74,8 +74,17 @@ check_image = _load_check_image()
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    config = ModelConfig(hidden_dim=32, num_heads=2, encoder_depth=1, decoder_depth=1, mixer_token_dim=16,
-                         mixer_channel_dim=32, time_frequency_dim=64, dropout=0.0, drop_path=0.0)  # fmt: skip
+    config = ModelConfig(
+        hidden_dim=32,
+        num_heads=2,
+        encoder_depth=1,
+        decoder_depth=1,
+        mixer_token_dim=16,
+        mixer_channel_dim=32,
+        time_frequency_dim=64,
+        dropout=0.0,
+        drop_path=0.0,
+    )
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(0)
         net = FlowDriveNet(config)
@@ -122,18 +131,24 @@ def _planner_input_message(planner_input: PlannerInput, full_history: bool) -> A
         )
     else:
         ego_state, observation = history.current_state
-        buffer = chpb.SimulationHistoryBuffer(ego_states=[pickle.dumps(ego_state)],
-                                              observations=[pickle.dumps(observation)])  # fmt: skip
+        buffer = chpb.SimulationHistoryBuffer(
+            ego_states=[pickle.dumps(ego_state)], observations=[pickle.dumps(observation)]
+        )
     lights = [proto_tl_status_data_from_tl_status_data(light) for light in planner_input.traffic_light_data or []]
     iteration = chpb.SimulationIteration(time_us=planner_input.iteration.time_us, index=planner_input.iteration.index)
-    return chpb.PlannerInput(simulation_iteration=iteration, simulation_history_buffer=buffer,
-                             traffic_light_data=lights)  # fmt: skip
+    return chpb.PlannerInput(
+        simulation_iteration=iteration, simulation_history_buffer=buffer, traffic_light_data=lights
+    )
 
 
 def _simulation() -> Simulation:
     scenario = SyntheticScenario(*SCENARIO)
-    setup = SimulationSetup(StepSimulationTimeController(scenario), TracksObservation(scenario),
-                            PerfectTrackingController(scenario), scenario)  # fmt: skip
+    setup = SimulationSetup(
+        StepSimulationTimeController(scenario),
+        TracksObservation(scenario),
+        PerfectTrackingController(scenario),
+        scenario,
+    )
     return Simulation(setup)
 
 

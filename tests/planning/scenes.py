@@ -93,8 +93,17 @@ def lead_vehicle_scene(ego_speed: float = 8.0, lead_gap_m: float = 25.0, lead_sp
 
 def small_config() -> ModelConfig:
     """A tiny network with the default feature layout (fast on CPU)."""
-    return ModelConfig(hidden_dim=32, num_heads=2, encoder_depth=1, decoder_depth=1, mixer_token_dim=16,
-                       mixer_channel_dim=32, time_frequency_dim=64, dropout=0.0, drop_path=0.0)  # fmt: skip
+    return ModelConfig(
+        hidden_dim=32,
+        num_heads=2,
+        encoder_depth=1,
+        decoder_depth=1,
+        mixer_token_dim=16,
+        mixer_channel_dim=32,
+        time_frequency_dim=64,
+        dropout=0.0,
+        drop_path=0.0,
+    )
 
 
 @functools.cache

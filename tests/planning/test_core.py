@@ -23,8 +23,19 @@ from .scenes import LANE_WIDTH, ego_history, lead_vehicle_scene, small_net, stra
 T = 40
 DT = 0.1
 TIMES = np.arange(1, T + 1) * DT
-RECIPE_STEPS = {"route", "features", "encode", "sample", "postprocess", "score", "score.context", "score.track",
-                "score.metrics", "select", "total"}  # fmt: skip
+RECIPE_STEPS = {
+    "route",
+    "features",
+    "encode",
+    "sample",
+    "postprocess",
+    "score",
+    "score.context",
+    "score.track",
+    "score.metrics",
+    "select",
+    "total",
+}
 
 
 def warnings_of(caplog: pytest.LogCaptureFixture) -> List[logging.LogRecord]:
@@ -112,8 +123,12 @@ def test_selection_picks_the_safe_candidate() -> None:
 
 
 def test_emergency_brake_replaces_the_plan() -> None:
-    scene = Scene(ego=ego_history(speed=4.0), agents=vehicles([(10.0, -LANE_WIDTH / 2, 0.0)]),
-                  map=MapView(straight_road()), route_roadblock_ids=("rb0", "rb1", "rb2"))  # fmt: skip
+    scene = Scene(
+        ego=ego_history(speed=4.0),
+        agents=vehicles([(10.0, -LANE_WIDTH / 2, 0.0)]),
+        map=MapView(straight_road()),
+        route_roadblock_ids=("rb0", "rb1", "rb2"),
+    )
     local = np.stack([profile(np.full(T, 4.0))] * 3)  # all drive into the stopped car within a second
     plan = FlowDriveCore(small_net(), sampler=fixed_sampler(local)).plan(scene)
     assert plan.emergency_brake and not plan.fallback and plan.chosen_index is None
@@ -124,8 +139,9 @@ def test_emergency_brake_replaces_the_plan() -> None:
 
 
 def test_flowdrive_mode_returns_one_unscored_candidate() -> None:
-    plan = FlowDriveCore(small_net(), CoreConfig(mode="flowdrive")).plan(lead_vehicle_scene(),
-                                                                         torch.Generator().manual_seed(0))  # fmt: skip
+    plan = FlowDriveCore(small_net(), CoreConfig(mode="flowdrive")).plan(
+        lead_vehicle_scene(), torch.Generator().manual_seed(0)
+    )
     assert plan.num_candidates == 1 and plan.chosen_index == 0 and plan.scores is None and not plan.fallback
     assert "score" not in plan.timings_ms
     scored = FlowDriveCore(small_net(), CoreConfig(mode="flowdrive", score_single_candidate=True))
@@ -236,8 +252,11 @@ def test_speed_limit_of_the_lane_under_ego_reaches_the_postprocessor() -> None:
 
     local = np.stack([profile(np.full(T, 8.0))])
     for limit in (11.0, None):
-        scene = Scene(ego=ego_history(), map=MapView(straight_road(speed_limit_mps=limit)),  # type: ignore[arg-type]
-                      route_roadblock_ids=("rb0", "rb1", "rb2"))  # fmt: skip
+        scene = Scene(
+            ego=ego_history(),
+            map=MapView(straight_road(speed_limit_mps=limit)),  # type: ignore[arg-type]
+            route_roadblock_ids=("rb0", "rb1", "rb2"),
+        )
         FlowDriveCore(small_net(), sampler=fixed_sampler(local), postprocessor=spy).plan(scene)
     assert seen == [11.0, 15.0]
     fast = np.stack([profile(np.full(T, 20.0))])
@@ -248,10 +267,12 @@ def test_speed_limit_of_the_lane_under_ego_reaches_the_postprocessor() -> None:
 
 
 def test_collided_obstacles_are_remembered_until_reset() -> None:
-    cone = StaticObjects(np.array([StaticObjectType.TRAFFIC_CONE]), np.array([[1.0, -LANE_WIDTH / 2, 0.0]]),
-                         np.array([[0.5, 0.5]]))  # under the ego box now  # fmt: skip
-    scene = Scene(ego=ego_history(), static_objects=cone, map=MapView(straight_road()),
-                  route_roadblock_ids=("rb0", "rb1", "rb2"))  # fmt: skip
+    cone = StaticObjects(
+        np.array([StaticObjectType.TRAFFIC_CONE]), np.array([[1.0, -LANE_WIDTH / 2, 0.0]]), np.array([[0.5, 0.5]])
+    )  # under the ego box now
+    scene = Scene(
+        ego=ego_history(), static_objects=cone, map=MapView(straight_road()), route_roadblock_ids=("rb0", "rb1", "rb2")
+    )
     core = FlowDriveCore(small_net(), sampler=fixed_sampler(np.stack([profile(np.full(T, 8.0))])))
     core.plan(scene)
     assert core.collided == frozenset({"static_0"})

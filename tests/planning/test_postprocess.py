@@ -45,8 +45,9 @@ def accelerations_of(poses: torch.Tensor, initial_speed: float) -> torch.Tensor:
 def straight(speed_profile: torch.Tensor, heading: float = 0.0) -> torch.Tensor:
     """Poses [T, 3] along ``heading`` with segment speeds ``speed_profile`` [T] (headings = the direction)."""
     distance = torch.cumsum(speed_profile * DT, dim=0)
-    return torch.stack([distance * math.cos(heading), distance * math.sin(heading),
-                        torch.full_like(distance, heading)], dim=-1)  # fmt: skip
+    return torch.stack(
+        [distance * math.cos(heading), distance * math.sin(heading), torch.full_like(distance, heading)], dim=-1
+    )
 
 
 def velocity(vx: float, vy: float = 0.0) -> torch.Tensor:
@@ -186,8 +187,9 @@ def test_a_stopping_candidate_brakes_at_a_min_along_its_heading() -> None:
     assert float(speeds[-1]) == pytest.approx(0.0, abs=1e-9)
     steps = torch.diff(with_origin(out)[0, :, :2], dim=0)
     moving = speeds > 1e-6
-    torch.testing.assert_close(torch.atan2(steps[moving, 1], steps[moving, 0]),
-                               torch.full((int(moving.sum()),), 0.3, dtype=F64))  # fmt: skip
+    torch.testing.assert_close(
+        torch.atan2(steps[moving, 1], steps[moving, 0]), torch.full((int(moving.sum()),), 0.3, dtype=F64)
+    )
 
 
 def test_a_smooth_feasible_curve_is_nearly_unchanged() -> None:

@@ -45,8 +45,15 @@ def obstacle(
     is_agent: bool = True,
 ) -> dict:
     """One object moving at constant ``velocity`` [m/s]; ``size`` is (length, width) [m]."""
-    return {"token": token, "x": x, "y": y, "velocity": velocity, "size": size, "heading": heading,
-            "is_agent": is_agent}  # fmt: skip
+    return {
+        "token": token,
+        "x": x,
+        "y": y,
+        "velocity": velocity,
+        "size": size,
+        "heading": heading,
+        "is_agent": is_agent,
+    }
 
 
 def forecast(objects: Sequence[dict], steps: int = FORECAST_STEPS) -> ObstacleForecast:

@@ -26,14 +26,28 @@ from flowdrive_planner.scoring.forecast import ForecastConfig, build_scoring_con
 from .scenes import constant_speed
 
 
-def straight_lane(lane_id: str, start: Tuple[float, float], end: Tuple[float, float], roadblock: str,
-                  successors: Sequence[str] = (), connector: bool = False) -> Lane:  # fmt: skip
+def straight_lane(
+    lane_id: str,
+    start: Tuple[float, float],
+    end: Tuple[float, float],
+    roadblock: str,
+    successors: Sequence[str] = (),
+    connector: bool = False,
+) -> Lane:
     start_point, end_point = np.asarray(start, float), np.asarray(end, float)
     direction = (end_point - start_point) / np.linalg.norm(end_point - start_point)
     left = np.array([-direction[1], direction[0]]) * 1.75
     centre = np.linspace(start_point, end_point, 11)
-    return Lane(lane_id, centre, centre + left, centre - left, roadblock, speed_limit_mps=12.0,
-                successors=tuple(successors), is_connector=connector)  # fmt: skip
+    return Lane(
+        lane_id,
+        centre,
+        centre + left,
+        centre - left,
+        roadblock,
+        speed_limit_mps=12.0,
+        successors=tuple(successors),
+        is_connector=connector,
+    )
 
 
 def road_map(extra: Sequence[Lane] = ()) -> MapView:
@@ -73,8 +87,9 @@ def scene(
     heading: float = 0.0,
     extra_lanes: Sequence[Lane] = (),
 ) -> Scene:
-    statics = StaticObjects(np.array([int(StaticObjectType.TRAFFIC_CONE)]), np.array([[10.0, -3.0, 0.0]]),
-                            np.array([[0.4, 0.4]]))  # fmt: skip
+    statics = StaticObjects(
+        np.array([int(StaticObjectType.TRAFFIC_CONE)]), np.array([[10.0, -3.0, 0.0]]), np.array([[0.4, 0.4]])
+    )
     return Scene(
         ego=EgoState.from_current(np.array([*ego_xy, heading]), velocity=np.array([speed, 0.0])),
         agents=tracks if tracks is not None else AgentTracks.empty(1),
@@ -108,12 +123,14 @@ def test_starting_lane_prefers_the_aligned_lane() -> None:
 
 
 def test_forecast_velocity_hold_and_filters() -> None:
-    tracks = agents({
-        "fast": (AgentType.VEHICLE, (20.0, -1.75, 0.3), (10.0, 0.0)),  # heading misaligned with motion
-        "slow": (AgentType.VEHICLE, (-20.0, -1.75, 0.0), (-0.3, 0.2)),  # backwards, below 0.5 m/s
-        "far": (AgentType.VEHICLE, (80.0, 0.0, 0.0), (5.0, 0.0)),  # beyond 50 m of the ego centre
-        "walker": (AgentType.PEDESTRIAN, (5.0, -4.0, 0.0), (0.0, 0.0)),
-    })  # fmt: skip
+    tracks = agents(
+        {
+            "fast": (AgentType.VEHICLE, (20.0, -1.75, 0.3), (10.0, 0.0)),  # heading misaligned with motion
+            "slow": (AgentType.VEHICLE, (-20.0, -1.75, 0.0), (-0.3, 0.2)),  # backwards, below 0.5 m/s
+            "far": (AgentType.VEHICLE, (80.0, 0.0, 0.0), (5.0, 0.0)),  # beyond 50 m of the ego centre
+            "walker": (AgentType.PEDESTRIAN, (5.0, -4.0, 0.0), (0.0, 0.0)),
+        }
+    )
     forecast = forecast_obstacles(scene(tracks))
     assert set(forecast.tokens) == {"fast", "slow", "walker", "static_0"}
     corners = {token: forecast.corners[:, i] for i, token in enumerate(forecast.tokens)}

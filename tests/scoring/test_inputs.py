@@ -30,8 +30,13 @@ def test_config_round_trip_and_errors() -> None:
     config = ScorerConfig(mode="pdm_compat", ttc_offsets_steps=(0, 5))
     assert ScorerConfig.from_dict(config.to_dict()) == config
     assert json.loads(json.dumps(config.to_dict()))["ttc_offsets_steps"] == [0, 5]
-    assert ScorerConfig().weights() == {"progress": 5.0, "ttc": 5.0, "comfort": 2.0, "speed_limit": 4.0,
-                                        "red_light": 8.0}  # fmt: skip
+    assert ScorerConfig().weights() == {
+        "progress": 5.0,
+        "ttc": 5.0,
+        "comfort": 2.0,
+        "speed_limit": 4.0,
+        "red_light": 8.0,
+    }
     with pytest.raises(ValueError, match="mode"):
         ScorerConfig(mode="fast")
     with pytest.raises(ValueError, match="progress_weight"):

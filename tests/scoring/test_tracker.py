@@ -85,8 +85,9 @@ def test_candidate_reference_poses_prepend_the_ego_pose() -> None:
     start[[StateIndex.X, StateIndex.Y, StateIndex.HEADING]] = [10.0, -2.0, np.pi / 2]
     local = np.array([[[1.0, 0.0, 0.0], [2.0, 1.0, 0.5]]])
     poses = candidate_reference_poses(local, start)
-    np.testing.assert_allclose(poses[0], [[10.0, -2.0, np.pi / 2], [10.0, -1.0, np.pi / 2],
-                                          [9.0, 0.0, np.pi / 2 + 0.5]], atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        poses[0], [[10.0, -2.0, np.pi / 2], [10.0, -1.0, np.pi / 2], [9.0, 0.0, np.pi / 2 + 0.5]], atol=1e-12
+    )
 
 
 def test_bad_inputs_raise_clear_errors() -> None:

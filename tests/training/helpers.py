@@ -12,8 +12,15 @@ import torch
 from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.model.config import ModelConfig
 
-TINY = ModelConfig(hidden_dim=32, num_heads=2, encoder_depth=1, decoder_depth=1, mixer_token_dim=16,
-                   mixer_channel_dim=32, time_frequency_dim=32)  # fmt: skip
+TINY = ModelConfig(
+    hidden_dim=32,
+    num_heads=2,
+    encoder_depth=1,
+    decoder_depth=1,
+    mixer_token_dim=16,
+    mixer_channel_dim=32,
+    time_frequency_dim=32,
+)
 
 
 def random_features(batch: int, generator: torch.Generator, speed: float = 8.0) -> FlowDriveFeatures:
@@ -52,12 +59,14 @@ def random_features(batch: int, generator: torch.Generator, speed: float = 8.0) 
     route_lanes[:, :4] = lanes[:, :4]
     route_limit = torch.zeros(batch, 25, 1)
     route_limit[:, :4] = 13.4
-    return FlowDriveFeatures(ego, agents, statics, lanes, limit, limit > 0, route, route_lanes, route_limit,
-                             route_limit > 0)  # fmt: skip
+    return FlowDriveFeatures(
+        ego, agents, statics, lanes, limit, limit > 0, route, route_lanes, route_limit, route_limit > 0
+    )
 
 
-def arc_future(batch: int, speed: torch.Tensor, curvature: torch.Tensor, steps: int = 40,
-               dt: float = 0.1) -> torch.Tensor:  # fmt: skip
+def arc_future(
+    batch: int, speed: torch.Tensor, curvature: torch.Tensor, steps: int = 40, dt: float = 0.1
+) -> torch.Tensor:
     """``[B, T, 3]`` constant-speed, constant-curvature futures from the origin (heading 0)."""
     t = torch.arange(1, steps + 1, dtype=torch.float64) * dt
     s = speed.double()[:, None] * t

@@ -16,8 +16,17 @@ from flowdrive_planner.simulation.suite import SuiteCase
 from flowdrive_planner.training.ablation import AblationPlan, Evaluation, evaluate, render_report, train_strategy
 from flowdrive_planner.training.config import load_training_config
 
-TINY = ["loop.max_steps=2", "loop.batch_size=4", "loop.progress=false", "data.num_workers=0", "data.num_clusters=3",
-        "model.hidden_dim=32", "model.num_heads=2", "loop.num_threads=1", "loop.checkpoint_every=1"]  # fmt: skip
+TINY = [
+    "loop.max_steps=2",
+    "loop.batch_size=4",
+    "loop.progress=false",
+    "data.num_workers=0",
+    "data.num_clusters=3",
+    "model.hidden_dim=32",
+    "model.num_heads=2",
+    "loop.num_threads=1",
+    "loop.checkpoint_every=1",
+]
 # Fake closed-loop scores per (planner, strategy): the report must show exactly these means.
 FAKE = {("constant_velocity", None): 0.25, ("flowdrive", "none"): 0.5, ("flowdrive", "cluster"): 0.75}
 
@@ -38,9 +47,15 @@ def test_strategies_share_everything_but_the_balance_and_the_folder(tmp_path: Pa
     assert stripped[0] == stripped[1] == stripped[2]
 
 
-@pytest.mark.parametrize(("field", "value", "message"), [("strategies", ("clusters",), "strategies"),
-                                                         ("modes", ("pdm",), "modes"), ("reactive", (), "reactive"),
-                                                         ("per_type", 0, "per_type")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("strategies", ("clusters",), "strategies"),
+        ("modes", ("pdm",), "modes"),
+        ("reactive", (), "reactive"),
+        ("per_type", 0, "per_type"),
+    ],
+)
 def test_bad_plans_are_rejected_naming_the_field(tmp_path: Path, field: str, value: Any, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         _plan(tmp_path, **{field: value})
@@ -59,38 +74,52 @@ def test_training_writes_a_model_once_and_a_second_call_reuses_it(exported_datas
     stamp = model.stat().st_mtime_ns
     assert train_strategy(plan, "scenario") == model and model.stat().st_mtime_ns == stamp
     (tmp_path / "eval").mkdir()
-    (tmp_path / "eval" / "baseline-constant_velocity-nr.json").write_text(json.dumps(
-        {"meta": {"suite": "synthetic-val", "scenarios": 1, "per_type": None}, "types": {}}))  # fmt: skip
+    (tmp_path / "eval" / "baseline-constant_velocity-nr.json").write_text(
+        json.dumps({"meta": {"suite": "synthetic-val", "scenarios": 1, "per_type": None}, "types": {}})
+    )
     other = AblationPlan(root=tmp_path, config=load_training_config(), strategies=("scenario",), reactive=(False,))
     assert "(2 steps of 4 samples)" in render_report(other, [])  # the run's settings, not the report command's
 
 
 def _fake_run_suite(calls: List[str]):  # type: ignore[no-untyped-def]
-    def run(cases: Sequence[SuiteCase], planner: str, reactive: bool = False, workers: int = 1, progress: bool = True,
-            options: Any = None) -> List[ScenarioScore]:  # fmt: skip
+    def run(
+        cases: Sequence[SuiteCase],
+        planner: str,
+        reactive: bool = False,
+        workers: int = 1,
+        progress: bool = True,
+        options: Any = None,
+    ) -> List[ScenarioScore]:
         checkpoint = (options or {}).get("checkpoint")
         strategy = None if checkpoint is None else Path(checkpoint).parent.name
         calls.append(f"{planner}:{strategy}:{reactive}")
         value = FAKE[(planner, strategy)]
-        return [ScenarioScore(f"t{c.seed}", c.scenario_type, planner, reactive, dict.fromkeys(METRIC_NAMES, 1.0),
-                              value) for c in cases]  # fmt: skip
+        return [
+            ScenarioScore(f"t{c.seed}", c.scenario_type, planner, reactive, dict.fromkeys(METRIC_NAMES, 1.0), value)
+            for c in cases
+        ]
 
     return run
 
 
-def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path,
-                                                               monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls: List[str] = []
     monkeypatch.setattr(suite_module, "run_suite", _fake_run_suite(calls))
     plan = _plan(tmp_path, strategies=("none", "cluster"), modes=("flowdrive",), reactive=(False,), per_type=1)
     for strategy in plan.strategies:
         (tmp_path / strategy).mkdir()
         (tmp_path / strategy / "model.pt").write_bytes(b"")
-    items = [Evaluation("constant_velocity", None, False), Evaluation("flowdrive", "none", False),
-             Evaluation("flowdrive", "cluster", False)]  # fmt: skip
+    items = [
+        Evaluation("constant_velocity", None, False),
+        Evaluation("flowdrive", "none", False),
+        Evaluation("flowdrive", "cluster", False),
+    ]
     paths = [evaluate(plan, item, progress=False) for item in items]
-    assert [p.name for p in paths] == ["baseline-constant_velocity-nr-first1.json", "none-flowdrive-nr-first1.json",
-                                       "cluster-flowdrive-nr-first1.json"]  # fmt: skip
+    assert [p.name for p in paths] == [
+        "baseline-constant_velocity-nr-first1.json",
+        "none-flowdrive-nr-first1.json",
+        "cluster-flowdrive-nr-first1.json",
+    ]
     evaluate(plan, items[1], progress=False)  # exists: not run again
     assert calls == ["constant_velocity:None:False", "flowdrive:none:False", "flowdrive:cluster:False"]
     stored = json.loads(paths[2].read_text())

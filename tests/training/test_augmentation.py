@@ -90,8 +90,14 @@ def test_recentring_is_an_exact_se2_round_trip_and_keeps_padding() -> None:
     g = torch.Generator().manual_seed(4)
     features = random_features(5, g)
     future = arc_future(5, torch.full((5,), 6.0), torch.linspace(-0.1, 0.1, 5))
-    pose = torch.stack([torch.randn(5, generator=g) * 3, torch.randn(5, generator=g) * 3,
-                        (torch.rand(5, generator=g) * 2 - 1) * math.pi], -1)  # fmt: skip
+    pose = torch.stack(
+        [
+            torch.randn(5, generator=g) * 3,
+            torch.randn(5, generator=g) * 3,
+            (torch.rand(5, generator=g) * 2 - 1) * math.pi,
+        ],
+        -1,
+    )
     moved = recenter(features, pose)
     padding = _padding(features)
     for name, mask in _padding(moved).items():
@@ -114,8 +120,9 @@ def test_recentring_hand_case() -> None:
     pose = torch.tensor([[1.0, 2.0, math.pi / 2]])  # new frame at (1, 2) facing +y
     moved = recenter(FlowDriveFeatures(**values), pose)
     torch.testing.assert_close(moved.lanes[0, 0, 0, :4], torch.tensor([1.0, 0.0, 1.0, 0.0]), atol=1e-6, rtol=0)
-    torch.testing.assert_close(moved.neighbor_agents_past[0, 0, -1, :6], torch.tensor([0.0, 0, 1, 0, 5, 0]),
-                               atol=1e-6, rtol=0)  # fmt: skip
+    torch.testing.assert_close(
+        moved.neighbor_agents_past[0, 0, -1, :6], torch.tensor([0.0, 0, 1, 0, 5, 0]), atol=1e-6, rtol=0
+    )
     future = torch.tensor([[[1.0, 4.0, math.pi / 2]]])
     torch.testing.assert_close(recenter_future(future, pose), torch.tensor([[[2.0, 0.0, 0.0]]]), atol=1e-6, rtol=0)
 

@@ -15,10 +15,22 @@ from flowdrive_planner.training.balancing import ClusterModel
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def test_cluster_command_writes_the_model_and_both_figures(exported_dataset: Path, tmp_path: Path,
-                                                           capsys: pytest.CaptureFixture) -> None:  # fmt: skip
-    status = main(["cluster", "--data", str(exported_dataset), "--output", str(tmp_path), "--num-clusters", "4",
-                   "--samples-per-cluster", "3"])  # fmt: skip
+def test_cluster_command_writes_the_model_and_both_figures(
+    exported_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    status = main(
+        [
+            "cluster",
+            "--data",
+            str(exported_dataset),
+            "--output",
+            str(tmp_path),
+            "--num-clusters",
+            "4",
+            "--samples-per-cluster",
+            "3",
+        ]
+    )
     assert status == 0
     model = ClusterModel.load(tmp_path / "clusters.npz")
     assert model.num_clusters == 4 and int(model.counts.sum()) == 24
@@ -36,10 +48,23 @@ def test_cluster_command_writes_the_model_and_both_figures(exported_dataset: Pat
 def test_train_command_trains_and_writes_an_ema_model(exported_dataset: Path, tmp_path: Path) -> None:
     threads = torch.get_num_threads()
     try:
-        status = main(["train", "--config", "config/training/small_cpu.yaml", f"data.path={exported_dataset}",
-                       f"loop.output_dir={tmp_path}", "loop.max_steps=2", "loop.batch_size=4", "loop.progress=false",
-                       "data.num_workers=0", "data.num_clusters=3", "model.hidden_dim=32", "model.num_heads=2",
-                       "loop.num_threads=1"])  # fmt: skip
+        status = main(
+            [
+                "train",
+                "--config",
+                "config/training/small_cpu.yaml",
+                f"data.path={exported_dataset}",
+                f"loop.output_dir={tmp_path}",
+                "loop.max_steps=2",
+                "loop.batch_size=4",
+                "loop.progress=false",
+                "data.num_workers=0",
+                "data.num_clusters=3",
+                "model.hidden_dim=32",
+                "model.num_heads=2",
+                "loop.num_threads=1",
+            ]
+        )
     finally:
         torch.set_num_threads(threads)
     assert status == 0

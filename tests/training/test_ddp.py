@@ -39,8 +39,16 @@ def _worker(rank: int, data: str, folder: str) -> None:
         initial = {k: v.clone() for k, v in trainer.net.state_dict().items()}
         first_batch = trainer.sampler.rank_indices(0)[:4].tolist()
         trainer.fit()
-        torch.save({"state": trainer.net.state_dict(), "initial": initial, "ema": trainer.ema.shadow,
-                    "indices": first_batch, "loss": trainer.last_loss}, f"{folder}/rank{rank}.pt")  # fmt: skip
+        torch.save(
+            {
+                "state": trainer.net.state_dict(),
+                "initial": initial,
+                "ema": trainer.ema.shadow,
+                "indices": first_batch,
+                "loss": trainer.last_loss,
+            },
+            f"{folder}/rank{rank}.pt",
+        )
     finally:
         dist.destroy_process_group()
 

@@ -46,10 +46,20 @@ def test_warmup_counts_optimizer_steps_whatever_the_accumulation(exported_datase
     try:
         rates = {}
         for accum in (1, 3):
-            loop = LoopConfig(output_dir=str(tmp_path / f"accum{accum}"), max_steps=5, batch_size=2,
-                              grad_accum_steps=accum, checkpoint_every=100, progress=False)  # fmt: skip
-            config = TrainingConfig(data=DataConfig(path=str(exported_dataset), balance="none"), model=TINY,
-                                    optim=OptimConfig(lr=1e-3, warmup_steps=3), loop=loop)  # fmt: skip
+            loop = LoopConfig(
+                output_dir=str(tmp_path / f"accum{accum}"),
+                max_steps=5,
+                batch_size=2,
+                grad_accum_steps=accum,
+                checkpoint_every=100,
+                progress=False,
+            )
+            config = TrainingConfig(
+                data=DataConfig(path=str(exported_dataset), balance="none"),
+                model=TINY,
+                optim=OptimConfig(lr=1e-3, warmup_steps=3),
+                loop=loop,
+            )
             Trainer(config).fit()
             rows = read_loss_log(tmp_path / f"accum{accum}" / "losses.csv")
             rates[accum] = [row["lr"] for row in rows]

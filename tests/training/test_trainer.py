@@ -34,10 +34,22 @@ def one_thread() -> Iterator[None]:
 
 
 def small_config(data: Path, output: Path, **loop: object) -> TrainingConfig:
-    settings = {"output_dir": str(output), "max_steps": 8, "batch_size": 4, "checkpoint_every": 3, "keep_last": 2,
-                "progress": False, "num_threads": 1, **loop}  # fmt: skip
-    return TrainingConfig(data=DataConfig(path=str(data), balance="cluster", num_clusters=4), model=TINY,
-                          optim=OptimConfig(warmup_steps=3), loop=LoopConfig(**settings))  # type: ignore[arg-type]  # fmt: skip
+    settings = {
+        "output_dir": str(output),
+        "max_steps": 8,
+        "batch_size": 4,
+        "checkpoint_every": 3,
+        "keep_last": 2,
+        "progress": False,
+        "num_threads": 1,
+        **loop,
+    }
+    return TrainingConfig(
+        data=DataConfig(path=str(data), balance="cluster", num_clusters=4),
+        model=TINY,
+        optim=OptimConfig(warmup_steps=3),
+        loop=LoopConfig(**settings),
+    )  # type: ignore[arg-type]
 
 
 def losses(output: Path) -> List[float]:
