@@ -16,8 +16,8 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from flowdrive_planner.scoring import DrivableArea, ObstacleForecast, ScorerConfig, ScoringContext, score_candidates
-from flowdrive_planner.scoring.states import StateIndex
 from flowdrive_planner.scoring.tracker import simulate
+from flowdrive_planner.state_index import StateIndex
 
 LANE_WIDTH = 3.5  # [m]
 DT = 0.1  # [s]

@@ -18,11 +18,11 @@ from typing import List
 
 import numpy as np
 
-from flowdrive_planner.simulation.baselines import make_planner
-from flowdrive_planner.simulation.closed_loop import run_scenario
-from flowdrive_planner.simulation.score import score_simulation
-from flowdrive_planner.synthetic.export import ExportConfig, export_dataset, read_index
-from flowdrive_planner.synthetic.scenarios import SCENARIO_TYPES, generate_scenario, type_histogram
+from flowdrive_planner.world.simulation.baselines import make_planner
+from flowdrive_planner.world.simulation.closed_loop import run_scenario
+from flowdrive_planner.world.simulation.score import score_simulation
+from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset, read_index
+from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate_scenario, type_histogram
 
 
 def bench_generation(scenarios: int, workers: int) -> None:

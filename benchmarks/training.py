@@ -23,9 +23,9 @@ from typing import Tuple
 import torch
 
 from flowdrive_planner.model.config import ModelConfig
-from flowdrive_planner.synthetic.export import ExportConfig, export_dataset
 from flowdrive_planner.training.config import TrainingConfig, load_training_config
 from flowdrive_planner.training.trainer import Trainer
+from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset
 
 CONFIGS = Path(__file__).resolve().parents[1] / "config" / "training"
 

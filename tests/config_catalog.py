@@ -42,7 +42,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO_ROOT / "config"
 
 CORE = "core"  # CoreConfig.from_dict
-SUITE = "suite"  # flowdrive_planner.simulation.suite.load_suite
+SUITE = "suite"  # flowdrive_planner.world.simulation.suite.load_suite
 TRAINING = "training"  # flowdrive_planner.training.config.load_training_config
 SIMULATION_GROUP = "simulation_group"  # a group of the devkit's default_simulation
 TRAINING_GROUP = "training_group"  # a group of the devkit's default_training

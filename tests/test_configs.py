@@ -13,8 +13,8 @@ import pytest
 from omegaconf import OmegaConf
 
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig
-from flowdrive_planner.simulation.suite import load_suite, suite_path
 from flowdrive_planner.training.config import TrainingConfig, load_training_config
+from flowdrive_planner.world.simulation.suite import load_suite, suite_path
 from tests.config_catalog import (
     CORE,
     DEVKIT_GROUP,

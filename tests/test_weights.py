@@ -9,7 +9,7 @@ import torch
 
 import flowdrive_planner.weights as weights
 from flowdrive_planner.model.checkpoint import load_checkpoint
-from flowdrive_planner.simulation.suite import load_suite, run_case
+from flowdrive_planner.world.simulation.suite import load_suite, run_case
 
 MAX_BYTES = 12 * 1024 * 1024
 

@@ -1,5 +1,5 @@
 """The embedded world as devkit objects: :class:`SyntheticScenario` (an ``AbstractScenario`` over a generated
-:class:`~flowdrive_planner.synthetic.scenario.Scenario`) and :class:`SyntheticScenarioBuilder` (the scenarios of a
+:class:`~flowdrive_planner.world.synthetic.scenario.Scenario`) and :class:`SyntheticScenarioBuilder` (the scenarios of a
 suite, ``scenario_builder=synthetic``), so the devkit's own ``run_simulation`` runs without the nuPlan dataset.
 
 Timing: iteration ``i`` is frame ``start_index + i`` of the log (0.1 s apart); 151 iterations give 150 simulated
@@ -39,9 +39,9 @@ from nuplan.planning.simulation.trajectory.trajectory_sampling import Trajectory
 
 from flowdrive_planner.nuplan.synthetic_map import SyntheticMap
 from flowdrive_planner.scene import AgentType, StaticObjectType, TrafficLightStatus
-from flowdrive_planner.scoring.states import StateIndex
-from flowdrive_planner.synthetic.scenario import STEP_S, Scenario
-from flowdrive_planner.synthetic.scenarios import generate_scenario
+from flowdrive_planner.state_index import StateIndex
+from flowdrive_planner.world.synthetic.scenario import STEP_S, Scenario
+from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
 __all__ = ["SyntheticScenario", "scenario_token", "synthetic_world"]
 

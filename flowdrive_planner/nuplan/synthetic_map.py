@@ -1,4 +1,4 @@
-"""A synthetic :class:`~flowdrive_planner.synthetic.network.RoadNetwork` as a devkit ``AbstractMap``:
+"""A synthetic :class:`~flowdrive_planner.world.synthetic.network.RoadNetwork` as a devkit ``AbstractMap``:
 :class:`SyntheticMap`.
 
 Layers: LANE and LANE_CONNECTOR (our lanes, by ``is_connector``), ROADBLOCK and ROADBLOCK_CONNECTOR (our lanes grouped
@@ -36,7 +36,7 @@ from flowdrive_planner.nuplan.synthetic_map_objects import (
     SyntheticLane,
     SyntheticLaneConnector,
 )
-from flowdrive_planner.synthetic.network import RoadNetwork
+from flowdrive_planner.world.synthetic.network import RoadNetwork
 
 __all__ = ["SyntheticMap"]
 

@@ -11,8 +11,9 @@ from flowdrive_planner.scoring.centerline import RouteCenterline, route_centerli
 from flowdrive_planner.scoring.context import DrivableArea, ObstacleForecast, RedLights, ScoringContext
 from flowdrive_planner.scoring.forecast import ForecastConfig, build_scoring_context
 from flowdrive_planner.scoring.scorer import MetricBreakdown, ScorerConfig, ScoreResult, score_candidates
-from flowdrive_planner.scoring.states import BoxPoint, StateIndex, ego_box_coords
+from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
 from flowdrive_planner.scoring.tracker import TrackerConfig, candidate_reference_poses, simulate
+from flowdrive_planner.state_index import StateIndex
 
 __all__ = [
     "BoxPoint",

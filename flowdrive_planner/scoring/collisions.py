@@ -17,7 +17,8 @@ import numpy as np
 import shapely
 
 from flowdrive_planner.scoring.context import ObstacleForecast
-from flowdrive_planner.scoring.states import BoxPoint, StateIndex, speeds
+from flowdrive_planner.scoring.states import BoxPoint, speeds
+from flowdrive_planner.state_index import StateIndex
 
 __all__ = [
     "CollisionResult",

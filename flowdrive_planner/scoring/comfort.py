@@ -27,7 +27,7 @@ from typing import Tuple
 
 import numpy as np
 
-from flowdrive_planner.scoring.states import StateIndex
+from flowdrive_planner.state_index import StateIndex
 
 __all__ = ["COMFORT_CHECK_NAMES", "ComfortBounds", "comfort_checks", "savgol_matrix", "savgol_smooth"]
 

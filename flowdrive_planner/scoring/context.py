@@ -15,7 +15,7 @@ import shapely
 from shapely.geometry import LineString, Polygon
 
 from flowdrive_planner.scene import VehicleParameters
-from flowdrive_planner.scoring.states import NUM_STATE_CHANNELS
+from flowdrive_planner.state_index import NUM_STATE_CHANNELS
 from flowdrive_planner.validation import check_array
 
 __all__ = ["DrivableArea", "ObstacleForecast", "RedLights", "ScoringContext"]
@@ -178,7 +178,7 @@ class ScoringContext:
     """One scoring instant.
 
     Attributes:
-        ego_state: ``[11]`` current ego state (:class:`~flowdrive_planner.scoring.states.StateIndex` order).
+        ego_state: ``[11]`` current ego state (:class:`~flowdrive_planner.state_index.StateIndex` order).
         obstacles: forecast obstacle footprints.
         drivable_area: drivable polygons with route flags and speed limits.
         centerline: ``[P, 2]`` route centreline [m] (progress is measured along it), ``P >= 2``.

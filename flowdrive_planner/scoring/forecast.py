@@ -17,14 +17,16 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from flowdrive_planner.boxes import box_corners
 from flowdrive_planner.geometry import wrap_angle
 from flowdrive_planner.scene import AgentType, Scene, StaticObjectType, TrafficLightStatus
 from flowdrive_planner.scoring.centerline import route_centerline, route_lanes
 from flowdrive_planner.scoring.collisions import box_polygons
 from flowdrive_planner.scoring.context import DrivableArea, ObstacleForecast, RedLights, ScoringContext
-from flowdrive_planner.scoring.states import NUM_STATE_CHANNELS, StateIndex, ego_box_coords
+from flowdrive_planner.scoring.states import ego_box_coords
+from flowdrive_planner.state_index import NUM_STATE_CHANNELS, StateIndex
 
-__all__ = ["ForecastConfig", "box_corners", "build_scoring_context", "ego_state_array", "forecast_obstacles"]
+__all__ = ["ForecastConfig", "build_scoring_context", "ego_state_array", "forecast_obstacles"]
 
 
 @dataclass(frozen=True)
@@ -48,18 +50,6 @@ class ForecastConfig:
             raise ValueError(
                 f"ForecastConfig: expected num_steps >= 1 and hold_steps >= 1, got {self.num_steps}, {self.hold_steps}"
             )
-
-
-def box_corners(poses: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """Corners ``[N, 4, 2]`` (front-left, rear-left, rear-right, front-right) of boxes centred at poses ``[N, 3]``
-    with sizes ``[N, 2]`` (width, length) [m]."""
-    cos, sin = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    half_length, half_width = sizes[:, 1] / 2.0, sizes[:, 0] / 2.0
-    corners = np.empty((poses.shape[0], 4, 2))
-    for index, (lon, lat) in enumerate(((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))):
-        corners[:, index, 0] = poses[:, 0] + lon * half_length * cos - lat * half_width * sin
-        corners[:, index, 1] = poses[:, 1] + lon * half_length * sin + lat * half_width * cos
-    return corners
 
 
 def ego_state_array(scene: Scene) -> np.ndarray:
@@ -116,7 +106,7 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
             kept = _nearest(distances, np.flatnonzero(near & (agents.types == agent_type)), limit)
             tokens += [agents.track_ids[index] for index in kept]
             types += [agent_type.name] * kept.size
-            corners_now.append(box_corners(poses[kept], agents.sizes[kept, -1]))
+            corners_now.append(box_corners(poses[kept, :2], poses[kept, 2], agents.sizes[kept, -1]))
             velocities.append(
                 _forecast_velocity(poses[kept, 2], speeds_now[kept], config.velocity_direction_min_speed_mps)
             )
@@ -127,7 +117,7 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
         kept = _nearest(distances, np.flatnonzero(distances <= config.map_radius_m), config.max_static)
         tokens += [f"static_{index}" for index in kept]
         types += [StaticObjectType(int(kind)).name for kind in statics.types[kept]]
-        corners_now.append(box_corners(statics.poses[kept], statics.sizes[kept]))
+        corners_now.append(box_corners(statics.poses[kept, :2], statics.poses[kept, 2], statics.sizes[kept]))
         velocities.append(np.zeros((kept.size, 2)))
         agent_flags.append(np.zeros(kept.size, bool))
         stopped_flags.append(np.ones(kept.size, bool))

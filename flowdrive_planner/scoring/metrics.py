@@ -2,7 +2,7 @@
 
 Every function takes arrays shaped ``[K, T+1, ...]`` (ego boxes from
 :func:`~flowdrive_planner.scoring.states.ego_box_coords`, states in
-:class:`~flowdrive_planner.scoring.states.StateIndex` order) and returns per-candidate values ``[K]``.
+:class:`~flowdrive_planner.state_index.StateIndex` order) and returns per-candidate values ``[K]``.
 Collisions and TTC live in :mod:`flowdrive_planner.scoring.collisions`, comfort in
 :mod:`flowdrive_planner.scoring.comfort`.
 """
@@ -18,7 +18,8 @@ import shapely
 from shapely.geometry import LineString, Polygon
 
 from flowdrive_planner.scoring.context import DrivableArea, RedLights
-from flowdrive_planner.scoring.states import BoxPoint, StateIndex, speeds
+from flowdrive_planner.scoring.states import BoxPoint, speeds
+from flowdrive_planner.state_index import StateIndex
 
 __all__ = [
     "EgoArea",

@@ -31,7 +31,8 @@ from flowdrive_planner.scoring.collisions import (
 from flowdrive_planner.scoring.comfort import ComfortBounds, comfort_checks
 from flowdrive_planner.scoring.context import ScoringContext
 from flowdrive_planner.scoring.metrics import EgoArea
-from flowdrive_planner.scoring.states import NUM_STATE_CHANNELS, ego_box_coords, speeds
+from flowdrive_planner.scoring.states import ego_box_coords, speeds
+from flowdrive_planner.state_index import NUM_STATE_CHANNELS
 from flowdrive_planner.validation import check_array, known_fields
 
 __all__ = ["SCORER_MODES", "MetricBreakdown", "ScoreResult", "ScorerConfig", "score_candidates"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.scene import VehicleParameters
-from flowdrive_planner.scoring.states import NUM_STATE_CHANNELS, StateIndex
+from flowdrive_planner.state_index import NUM_STATE_CHANNELS, StateIndex
 from flowdrive_planner.validation import check_array
 
 __all__ = ["ReferenceProfiles", "TrackerConfig", "candidate_reference_poses", "fit_reference_profiles", "simulate"]
@@ -195,7 +195,7 @@ def simulate(
     ``vehicle`` defaults to the Pacifica; ``dt`` [s] is the step between reference poses.
 
     Returns:
-        states ``[K, T+1, 11]`` (:class:`~flowdrive_planner.scoring.states.StateIndex` order); row 0 is
+        states ``[K, T+1, 11]`` (:class:`~flowdrive_planner.state_index.StateIndex` order); row 0 is
         ``ego_state`` for every candidate.
     """
     reference_poses = check_array("reference_poses", reference_poses, (None, None, 3))

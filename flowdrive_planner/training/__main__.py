@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from flowdrive_planner.cli import main
+from flowdrive_planner.training.launch import main
 
 if __name__ == "__main__":
-    sys.exit(main(["train", *sys.argv[1:]]))
+    sys.exit(main())

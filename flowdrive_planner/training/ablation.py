@@ -4,7 +4,7 @@ budgets, each evaluated in closed loop as FlowDrive and FlowDrive*, non-reactive
 Layout under the ablation folder ``ROOT``::
 
     ROOT/<strategy>/            the training run of one strategy (model.pt, losses.csv, checkpoints/)
-    ROOT/eval/<name>.json       one closed-loop evaluation (:func:`~flowdrive_planner.simulation.suite.write_results`)
+    ROOT/eval/<name>.json       one closed-loop evaluation (``world.simulation.suite.write_results``)
 
 Stages are separate so that they can run in parallel shells (e.g. one ``--stage train --strategies none`` per core)
 and be resumed: a finished training run (``model.pt`` present) and an existing evaluation file are not redone.
@@ -102,7 +102,7 @@ def evaluation_name(item: Evaluation, per_type: Optional[int] = None) -> str:
 
 def train_strategy(plan: AblationPlan, strategy: str) -> Path:
     """Train (or resume) the model of ``strategy``; returns its ``model.pt`` (already there: nothing is redone)."""
-    from flowdrive_planner.training.commands import run_training
+    from flowdrive_planner.training.launch import run_training
 
     model = plan.run_dir(strategy) / "model.pt"
     if model.is_file():
@@ -129,7 +129,7 @@ def evaluations(plan: AblationPlan) -> List[Evaluation]:
 
 def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Path:
     """Run one evaluation on the suite (skipped when its JSON exists); returns the JSON path."""
-    from flowdrive_planner.simulation.suite import load_suite, run_suite, write_results
+    from flowdrive_planner.world.simulation.suite import load_suite, run_suite, write_results
 
     path = Path(plan.root) / "eval" / f"{evaluation_name(item, plan.per_type)}.json"
     if path.is_file():

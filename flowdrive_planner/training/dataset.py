@@ -4,7 +4,7 @@ A sample is the raw (un-normalized) :class:`FlowDriveFeatures` of one planning i
 ``[40, 3]`` (x [m], y [m], heading [rad], ego frame, t = 0.1 ... 4.0 s) and its scenario type. Both sources use the
 official key names (``FlowDriveFeatures.from_official_dict``) plus ``ego_agent_future`` and ``scenario_type``.
 
-* :class:`ShardedDataset` reads ``index.json`` + ``shard_*.npz`` (``flowdrive_planner.synthetic.export``). Shards
+* :class:`ShardedDataset` reads ``index.json`` + ``shard_*.npz`` (``flowdrive_planner.world.synthetic.export``). Shards
   are opened lazily, memory-mapped (their members are stored uncompressed), at most ``max_open_shards`` at a time
   per process; nothing is opened before the first item is read, so DataLoader workers open their own.
 * :class:`OfficialNpzDataset` reads one ``.npz`` per sample (the official preprocessing output).

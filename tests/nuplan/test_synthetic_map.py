@@ -15,7 +15,7 @@ from nuplan.common.maps.maps_datatypes import SemanticMapLayer
 from flowdrive_planner.nuplan.maps import MapConverter
 from flowdrive_planner.nuplan.synthetic import synthetic_world
 from flowdrive_planner.nuplan.synthetic_map import SyntheticLaneConnector, SyntheticMap
-from flowdrive_planner.scoring.states import StateIndex
+from flowdrive_planner.state_index import StateIndex
 
 SEED, TYPE = 1_000_010_000, "starting_left_turn"  # a signalised junction of the synthetic-val suite
 

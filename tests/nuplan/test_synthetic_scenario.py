@@ -21,8 +21,8 @@ from nuplan.planning.scenario_builder.scenario_filter import ScenarioFilter
 from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
 from flowdrive_planner.nuplan.synthetic import SyntheticScenario, scenario_token
 from flowdrive_planner.nuplan.synthetic_builder import SyntheticScenarioBuilder
-from flowdrive_planner.scoring.states import StateIndex
-from flowdrive_planner.synthetic.scenarios import SCENARIO_TYPES
+from flowdrive_planner.state_index import StateIndex
+from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES
 from tests.nuplan.devkit_world import simulation_input
 
 SEED, TYPE = 1_000_010_000, "starting_left_turn"  # a signalised junction of the synthetic-val suite

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flowdrive_planner.scoring.comfort import COMFORT_CHECK_NAMES, comfort_checks, savgol_matrix, savgol_smooth
-from flowdrive_planner.scoring.states import StateIndex
+from flowdrive_planner.state_index import StateIndex
 
 TIMES = np.arange(41) * 0.1
 

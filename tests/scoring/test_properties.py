@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flowdrive_planner.scoring import ScorerConfig, score_candidates
-from flowdrive_planner.scoring.states import StateIndex
+from flowdrive_planner.state_index import StateIndex
 
 from .scenes import DT, STEPS, context, obstacle
 

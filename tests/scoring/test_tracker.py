@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from flowdrive_planner.scene import VehicleParameters
-from flowdrive_planner.scoring.states import StateIndex
 from flowdrive_planner.scoring.tracker import (
     TrackerConfig,
     candidate_reference_poses,
     fit_reference_profiles,
     simulate,
 )
+from flowdrive_planner.state_index import StateIndex
 
 TIMES = np.arange(41) * 0.1
 WHEEL_BASE = VehicleParameters().wheel_base

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from flowdrive_planner.synthetic.export import ExportConfig, export_dataset
+from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset
 
 
 @pytest.fixture(scope="session")

@@ -10,11 +10,11 @@ import pytest
 import torch
 
 from flowdrive_planner.cli import main
-from flowdrive_planner.simulation import suite as suite_module
-from flowdrive_planner.simulation.score import METRIC_NAMES, ScenarioScore
-from flowdrive_planner.simulation.suite import SuiteCase
 from flowdrive_planner.training.ablation import AblationPlan, Evaluation, evaluate, render_report, train_strategy
 from flowdrive_planner.training.config import load_training_config
+from flowdrive_planner.world.simulation import suite as suite_module
+from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore
+from flowdrive_planner.world.simulation.suite import SuiteCase
 
 TINY = [
     "loop.max_steps=2",

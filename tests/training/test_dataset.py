@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from flowdrive_planner.features.layout import FlowDriveFeatures
-from flowdrive_planner.synthetic.export import load_shard, sample_features
 from flowdrive_planner.training.dataset import OfficialNpzDataset, ShardedDataset, collate_samples, open_dataset
 from flowdrive_planner.training.npz import open_npz
+from flowdrive_planner.world.synthetic.export import load_shard, sample_features
 from tests.training.helpers import write_official_npz
 
 

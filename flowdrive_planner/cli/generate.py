@@ -1,0 +1,58 @@
+"""``flowdrive generate``: a synthetic training set from the embedded world."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    """Register ``flowdrive generate``."""
+    parser = subparsers.add_parser(
+        "generate",
+        help="generate a synthetic training set (features + expert futures, sharded .npz + index.json)",
+        description="Draw scenarios from the long-tailed type distribution, sample planning instants, build the "
+        "FlowDrive features and the expert's 4 s future, and write sharded float32 .npz files with a JSON index.",
+    )
+    parser.add_argument("--output", type=Path, required=True, help="output folder")
+    parser.add_argument("--num-scenarios", type=int, default=1000, help="scenarios to generate (default 1000)")
+    parser.add_argument("--first-seed", type=int, default=0, help="seed of the first scenario (default 0)")
+    parser.add_argument("--scenarios-per-shard", type=int, default=16, help="scenarios per shard (default 16)")
+    parser.add_argument("--stride", type=float, default=1.0, help="spacing of planning instants [s] (default 1)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=_generate)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from omegaconf import OmegaConf
+
+    from flowdrive_planner.world.simulation.suite import suite_path
+    from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset, read_index
+
+    offset = int(OmegaConf.load(suite_path("synthetic-val")).seed_offset)
+    if args.first_seed < 0 or args.first_seed + args.num_scenarios > offset:
+        raise ValueError(
+            f"--first-seed/--num-scenarios: training seeds must lie in [0, {offset}) (the synthetic-val suite starts "
+            f"there), got [{args.first_seed}, {args.first_seed + args.num_scenarios})"
+        )
+    config = ExportConfig(
+        num_scenarios=args.num_scenarios,
+        first_seed=args.first_seed,
+        scenarios_per_shard=args.scenarios_per_shard,
+        instant_stride_s=args.stride,
+        workers=args.workers,
+    )
+    tic = time.perf_counter()
+    index = read_index(export_dataset(args.output, config, progress=not args.no_progress))
+    elapsed = time.perf_counter() - tic
+    samples = int(index["num_samples"])  # type: ignore[call-overload]
+    print(
+        f"wrote {samples} samples from {args.num_scenarios} scenarios to {args.output} "
+        f"in {elapsed:.1f} s ({samples / max(elapsed, 1e-9):.1f} samples/s)"
+    )
+    return 0

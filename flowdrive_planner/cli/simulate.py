@@ -1,0 +1,68 @@
+"""``flowdrive simulate``: a planner in closed loop on a suite of the embedded world, with the nuPlan closed-loop
+score."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    """Register ``flowdrive simulate``."""
+    parser = subparsers.add_parser(
+        "simulate",
+        help="closed-loop simulation of a planner on a synthetic suite, with the nuPlan closed-loop score",
+        description="Run every scenario of the suite in closed loop (15 s at 0.1 s, LQR + bicycle tracking) and "
+        "print the nuPlan closed-loop score per scenario type.",
+    )
+    parser.add_argument(
+        "--planner",
+        default="expert",
+        help="expert | idm | constant_velocity | flowdrive | flowdrive_star | module:factory",
+    )
+    parser.add_argument("--suite", default="synthetic-val", help="suite name (config/suite/*.yaml)")
+    parser.add_argument("--per-type", type=int, default=None, help="only the first N scenarios of each type")
+    parser.add_argument("--types", default=None, help="only these comma-separated scenario types")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--reactive", dest="reactive", action="store_true", default=None, help="IDM agents (CLS-R)")
+    mode.add_argument("--non-reactive", dest="reactive", action="store_false", help="log replay (CLS-NR)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    add_planner_arguments(parser)
+    parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
+    parser.add_argument("--per-scenario", action="store_true", help="also print every scenario")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=_simulate)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from flowdrive_planner.world.simulation.suite import format_tables, load_suite, run_suite, write_results
+
+    only = None if args.types is None else [name.strip() for name in args.types.split(",") if name.strip()]
+    cases, reactive = load_suite(args.suite, args.per_type, only)
+    if args.reactive is not None:
+        reactive = bool(args.reactive)
+    tic = time.perf_counter()
+    scores = run_suite(cases, args.planner, reactive, args.workers, not args.no_progress, planner_options(args))
+    elapsed = time.perf_counter() - tic
+    mode = "reactive" if reactive else "non-reactive"
+    print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}, {elapsed:.1f} s)")
+    print(format_tables(scores, per_scenario=args.per_scenario))
+    if args.output is not None:
+        write_results(
+            args.output,
+            scores,
+            {
+                "planner": args.planner,
+                "suite": args.suite,
+                "reactive": reactive,
+                "scenarios": len(cases),
+                "seconds": round(elapsed, 1),
+            },
+        )
+    return 0

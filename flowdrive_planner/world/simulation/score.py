@@ -1,0 +1,350 @@
+"""The nuPlan closed-loop score (CLS) of a simulated scenario, with the devkit's metric definitions over the whole
+driven history (``reference/devkit_pdm.md`` A.6, B.2):
+
+``score = NC * DAC * DDC * EMP * (5 EP + 5 TTC + 4 SL + 2 C) / 16``
+
+- NC, no at-fault collision: first contact per track, classified stopped-ego / stopped-track / rear / front /
+  lateral; at fault: stopped track, front, lateral while in several lanes or off-road. Any at-fault collision with
+  a vehicle or vulnerable road user gives 0; objects give ``1 - n / 2``.
+- DAC, drivable area: 0 when an ego corner is ever more than 0.3 m outside the drivable area.
+- DDC, driving direction: the most negative progress along the occupied lane in any 1 s window; below 2 m gives
+  1, below 6 m 0.5, else 0.
+- EP, progress along the expert route: ``min(1, max(ego, 2) / max(expert, 2))`` (0 if ego < -2 m); EMP (making
+  progress) is 1 when that ratio is >= 0.2.
+- TTC: 0 when the constant-velocity time to collision (ego and agents, 3 s at 0.1 s) is ever below 0.95 s.
+- SL, speed limit: ``max(0, 1 - integral of overspeed dt / (2.23 m/s * duration))``.
+- C, comfort: the six comfort bounds on the centre accelerations (Savitzky-Golay windows 8 / 15).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, List, Sequence, Tuple
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from flowdrive_planner.boxes import box_corners, boxes_overlap
+from flowdrive_planner.scene import AgentType, VehicleParameters
+from flowdrive_planner.scoring.collisions import CollisionType
+from flowdrive_planner.scoring.comfort import ComfortBounds, savgol_smooth
+from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
+from flowdrive_planner.state_index import StateIndex
+from flowdrive_planner.world.simulation.closed_loop import SimulationResult
+from flowdrive_planner.world.synthetic.path import ReferencePath
+from flowdrive_planner.world.synthetic.scenario import Scenario
+
+__all__ = ["METRIC_NAMES", "ScenarioScore", "ScoreConfig", "score_simulation", "type_table"]
+
+METRIC_NAMES: Tuple[str, ...] = (
+    "no_at_fault_collisions",
+    "drivable_area_compliance",
+    "driving_direction_compliance",
+    "making_progress",
+    "progress",
+    "time_to_collision",
+    "speed_limit_compliance",
+    "comfort",
+)
+MULTIPLIERS = ("no_at_fault_collisions", "drivable_area_compliance", "driving_direction_compliance", "making_progress")
+WEIGHTS = {"progress": 5.0, "time_to_collision": 5.0, "speed_limit_compliance": 4.0, "comfort": 2.0}
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    """Devkit thresholds (SI units)."""
+
+    stopped_speed: float = 0.05  # collision classification [m/s]
+    behind_angle_deg: float = 150.0
+    drivable_tolerance_m: float = 0.3
+    direction_window_s: float = 1.0
+    direction_compliance_m: float = 2.0
+    direction_violation_m: float = 6.0
+    progress_threshold_m: float = 2.0
+    making_progress_ratio: float = 0.2
+    ttc_horizon_s: float = 3.0
+    ttc_step_s: float = 0.1
+    ttc_bound_s: float = 0.95
+    ttc_stopped_speed: float = 5e-3
+    overspeed_scale_mps: float = 2.23
+    comfort: ComfortBounds = field(default_factory=ComfortBounds)
+
+
+@dataclass(frozen=True)
+class ScenarioScore:
+    """The score of one simulated scenario: ``metrics`` (name -> value, :data:`METRIC_NAMES`) and ``score``;
+    ``events`` lists at-fault collisions as ``(track id, CollisionType name, time [s])``."""
+
+    token: str
+    scenario_type: str
+    planner: str
+    reactive: bool
+    metrics: Dict[str, float]
+    score: float
+    events: Tuple[Tuple[str, str, float], ...] = ()
+
+
+def _bearing(states: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Angle [rad] between the ego heading and the direction from the rear axle to ``points`` (same leading shape)."""
+    delta = points - states[..., :2]
+    angle = np.arctan2(delta[..., 1], delta[..., 0]) - states[..., StateIndex.HEADING]
+    return np.abs(np.arctan2(np.sin(angle), np.cos(angle)))
+
+
+def _lane_context(
+    result: SimulationResult, scenario: Scenario, center: np.ndarray, corners: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame: the tangent heading [rad] and speed limit [m/s] of the lane holding the ego centre (the one
+    best aligned with the ego heading; NaN when off every lane) and the "several lanes" flag."""
+    lanes = scenario.network.map.lanes
+    frames = center.shape[0]
+    tangent = np.full(frames, np.nan)
+    limit = np.full(frames, np.nan)
+    polygons = np.array([lane.polygon for lane in lanes], dtype=object)
+    tree = shapely.STRtree(polygons)
+    pairs = tree.query(shapely.points(center), predicate="intersects")
+    heading = result.ego[:, StateIndex.HEADING]
+    best = np.full(frames, np.inf)
+    for frame, lane_index in zip(*pairs):
+        line = lanes[lane_index].centerline
+        offsets = line - center[frame]
+        nearest = int(np.argmin(np.einsum("pd,pd->p", offsets, offsets)))
+        step = line[min(nearest + 1, len(line) - 1)] - line[max(nearest - 1, 0)]
+        direction = float(np.arctan2(step[1], step[0]))
+        error = abs(float(np.arctan2(np.sin(direction - heading[frame]), np.cos(direction - heading[frame]))))
+        if error < best[frame]:
+            best[frame] = error
+            tangent[frame] = direction
+            lane_limit = lanes[lane_index].speed_limit_mps
+            limit[frame] = np.inf if lane_limit is None else lane_limit
+    corner_pairs = tree.query(shapely.points(corners.reshape(-1, 2)), predicate="intersects")
+    hits = np.zeros((frames, 4, len(lanes)), dtype=bool)
+    hits.reshape(-1, len(lanes))[corner_pairs[0], corner_pairs[1]] = True
+    touched = hits.any(axis=1).sum(axis=-1)
+    whole = hits.all(axis=1).any(axis=-1)
+    return tangent, limit, (touched > 1) & ~whole
+
+
+def _collisions(
+    result: SimulationResult,
+    coords: np.ndarray,
+    several_lanes: np.ndarray,
+    off_road: np.ndarray,
+    scenario: Scenario,
+    config: ScoreConfig,
+) -> Tuple[float, List[Tuple[str, str, float]], Dict[str, int]]:
+    """NC score, at-fault events and, per track id, the frame of a not-at-fault first contact."""
+    ego_box = coords[:, :4]
+    agents = result.agents
+    names: List[str] = list(agents.track_ids)
+    kinds: List[str] = ["vru" if t != AgentType.VEHICLE else "vehicle" for t in agents.types]
+    boxes = [box_corners(agents.poses[..., :2], agents.poses[..., 2], agents.sizes)] if len(agents) else []
+    speeds = [np.hypot(agents.velocities[..., 0], agents.velocities[..., 1])] if len(agents) else []
+    valid = [agents.valid] if len(agents) else []
+    statics = scenario.static_objects
+    if len(statics):
+        frames = coords.shape[0]
+        corners = box_corners(statics.poses[:, :2], statics.poses[:, 2], statics.sizes)
+        boxes.append(np.broadcast_to(corners[:, None], (len(statics), frames, 4, 2)))
+        speeds.append(np.zeros((len(statics), frames)))
+        valid.append(np.ones((len(statics), frames), dtype=bool))
+        names += [f"static_{i}" for i in range(len(statics))]
+        kinds += ["object"] * len(statics)
+    events: List[Tuple[str, str, float]] = []
+    ignored: Dict[str, int] = {}
+    if not boxes:
+        return 1.0, events, ignored
+    all_boxes = np.concatenate(boxes)
+    hits = boxes_overlap(ego_box[None], all_boxes) & np.concatenate(valid)
+    counts = {"vehicle": 0, "vru": 0, "object": 0}
+    ego_speed = np.hypot(result.ego[:, StateIndex.VELOCITY_X], result.ego[:, StateIndex.VELOCITY_Y])
+    track_speed = np.concatenate(speeds)
+    for row in np.flatnonzero(hits.any(axis=1)):
+        frame = int(np.argmax(hits[row]))
+        track_center = all_boxes[row, frame].mean(axis=0)
+        if ego_speed[frame] <= config.stopped_speed:
+            kind = CollisionType.STOPPED_EGO_COLLISION
+        elif track_speed[row, frame] <= config.stopped_speed:
+            kind = CollisionType.STOPPED_TRACK_COLLISION
+        elif _bearing(result.ego[frame], track_center) > np.deg2rad(config.behind_angle_deg):
+            kind = CollisionType.ACTIVE_REAR_COLLISION
+        else:
+            bumper = LineString([coords[frame, BoxPoint.FRONT_LEFT], coords[frame, BoxPoint.FRONT_RIGHT]])
+            front = bumper.intersects(
+                shapely.polygons(np.concatenate([all_boxes[row, frame], all_boxes[row, frame, :1]]))
+            )
+            kind = CollisionType.ACTIVE_FRONT_COLLISION if front else CollisionType.ACTIVE_LATERAL_COLLISION
+        at_fault = kind in (CollisionType.STOPPED_TRACK_COLLISION, CollisionType.ACTIVE_FRONT_COLLISION) or (
+            kind == CollisionType.ACTIVE_LATERAL_COLLISION and (several_lanes[frame] or off_road[frame])
+        )
+        if at_fault:
+            counts[kinds[row]] += 1
+            events.append((names[row], kind.name, float(result.time_s[frame])))
+        else:
+            ignored[names[row]] = frame
+    score = (0.0 if counts["vehicle"] or counts["vru"] else 1.0) * max(0.0, 1.0 - counts["object"] / 2.0)
+    return score, events, ignored
+
+
+def _time_to_collision(
+    result: SimulationResult,
+    coords: np.ndarray,
+    at_fault_frames: Sequence[int],
+    ignored: Dict[str, int],
+    config: ScoreConfig,
+) -> float:
+    """1 when the constant-velocity TTC stays >= the bound at every moving frame, else 0."""
+    if at_fault_frames:
+        return 0.0
+    agents = result.agents
+    if not len(agents):
+        return 1.0
+    ego = result.ego
+    speed = np.hypot(ego[:, StateIndex.VELOCITY_X], ego[:, StateIndex.VELOCITY_Y])
+    heading = ego[:, StateIndex.HEADING]
+    ego_velocity = speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)  # [F, 2]
+    horizons = np.arange(1, round(config.ttc_horizon_s / config.ttc_step_s) + 1) * config.ttc_step_s
+    corners = box_corners(agents.poses[..., :2], agents.poses[..., 2], agents.sizes)  # [Na, F, 4, 2]
+    center = coords[:, BoxPoint.CENTER]
+    distance = np.linalg.norm(agents.poses[..., :2] - center[None], axis=-1)  # [Na, F]
+    relative = np.linalg.norm(agents.velocities - ego_velocity[None], axis=-1)
+    behind = _bearing(ego[None], agents.poses[..., :2]) > np.deg2rad(config.behind_angle_deg)
+    relevant = agents.valid & ~behind & (speed[None] > config.ttc_stopped_speed)
+    relevant &= distance < relative * config.ttc_horizon_s + 12.0
+    for name, frame in ignored.items():
+        if name in agents.track_ids:
+            relevant[agents.track_ids.index(name), frame:] = False
+    rows, frames = np.nonzero(relevant)
+    if not rows.size:
+        return 1.0
+    shift = horizons[None, :, None, None]
+    ego_future = coords[frames, None, :4] + ego_velocity[frames, None, None] * shift  # [P, H, 4, 2]
+    agent_future = corners[rows, frames][:, None] + agents.velocities[rows, frames][:, None, None] * shift
+    collide = boxes_overlap(ego_future, agent_future)
+    return 0.0 if np.any(collide[:, horizons < config.ttc_bound_s]) else 1.0
+
+
+def _route_progress(path: ReferencePath, points: np.ndarray) -> float:
+    """Progress [m] along ``path`` of a trajectory of points ``[F, 2]`` (windowed, continuous projection)."""
+    s_values = []
+    s, _ = path.project(points[:1])
+    current = float(s[0])
+    for point in points[::5]:
+        s, _ = path.project(point[None], current - 15.0, current + 30.0)
+        current = float(s[0])
+        s_values.append(current)
+    s, _ = path.project(points[-1:], current - 15.0, current + 30.0)
+    return float(s[0]) - s_values[0]
+
+
+def _comfort(result: SimulationResult, vehicle: VehicleParameters, bounds: ComfortBounds) -> float:
+    ego = result.ego
+    dt = float(np.mean(np.diff(result.time_s)))
+    omega = ego[:, StateIndex.ANGULAR_VELOCITY]
+    alpha = ego[:, StateIndex.ANGULAR_ACCELERATION]
+    ax = ego[:, StateIndex.ACCELERATION_X] - omega**2 * vehicle.rear_axle_to_center
+    ay = ego[:, StateIndex.ACCELERATION_Y] + alpha * vehicle.rear_axle_to_center
+    heading = np.unwrap(ego[:, StateIndex.HEADING])
+    lon = savgol_smooth(ax, 8, 2)
+    lat = savgol_smooth(ay, 8, 2)
+    jerk = savgol_smooth(savgol_smooth(np.hypot(ax, ay), 8, 2), 15, 2, 1, dt)
+    lon_jerk = savgol_smooth(lon, 15, 2, 1, dt)
+    yaw_rate = savgol_smooth(heading, 15, 2, 1, dt)
+    yaw_acc = savgol_smooth(heading, 15, 3, 2, dt)
+    inside = (
+        np.all((lon > bounds.min_lon_acceleration) & (lon < bounds.max_lon_acceleration))
+        and np.all(np.abs(lat) < bounds.max_abs_lat_acceleration)
+        and np.all(np.abs(jerk) < bounds.max_abs_jerk)
+        and np.all(np.abs(lon_jerk) < bounds.max_abs_lon_jerk)
+        and np.all(np.abs(yaw_rate) < bounds.max_abs_yaw_rate)
+        and np.all(np.abs(yaw_acc) < bounds.max_abs_yaw_acceleration)
+    )
+    return 1.0 if inside else 0.0
+
+
+def score_simulation(
+    result: SimulationResult, scenario: Scenario, config: ScoreConfig = ScoreConfig()
+) -> ScenarioScore:
+    """The closed-loop score of ``result`` (simulated on ``scenario``)."""
+    vehicle = scenario.vehicle
+    coords = ego_box_coords(result.ego, vehicle)  # [F, 5, 2]
+    center = coords[:, BoxPoint.CENTER]
+    tangent, limit, several_lanes = _lane_context(result, scenario, center, coords[:, :4])
+    distance = shapely.distance(scenario.network.drivable_union(), shapely.points(coords[:, :4].reshape(-1, 2)))
+    off_road = (distance.reshape(-1, 4) > 1e-6).any(axis=1)
+    dac = 0.0 if np.any(distance > config.drivable_tolerance_m) else 1.0
+
+    nc, events, ignored = _collisions(result, coords, several_lanes, off_road, scenario, config)
+
+    displacement = np.diff(center, axis=0)
+    along = np.where(
+        np.isnan(tangent[1:]),
+        0.0,
+        displacement[:, 0] * np.cos(np.nan_to_num(tangent[1:]))
+        + displacement[:, 1] * np.sin(np.nan_to_num(tangent[1:])),
+    )
+    window = max(round(config.direction_window_s / float(np.mean(np.diff(result.time_s)))), 1)
+    sums = np.convolve(along, np.ones(window), mode="valid") if along.size >= window else along.sum(keepdims=True)
+    worst = -float(min(sums.min(initial=0.0), 0.0))
+    ddc = 1.0 if worst < config.direction_compliance_m else (0.5 if worst < config.direction_violation_m else 0.0)
+
+    path = scenario.network.path(scenario.intent.lane_ids)
+    expert_center = ego_box_coords(
+        scenario.ego[scenario.start_index : scenario.start_index + len(result.time_s)], vehicle
+    )
+    ego_progress = _route_progress(path, center)
+    expert_progress = _route_progress(path, expert_center[:, BoxPoint.CENTER])
+    threshold = config.progress_threshold_m
+    if ego_progress < -threshold:
+        ratio = 0.0
+    else:
+        ratio = min(1.0, max(ego_progress, threshold) / max(expert_progress, threshold))
+    emp = 1.0 if ratio >= config.making_progress_ratio else 0.0
+
+    ttc = _time_to_collision(result, coords, [round(e[2] * 10) for e in events], ignored, config)
+
+    speed = np.hypot(result.ego[:, StateIndex.VELOCITY_X], result.ego[:, StateIndex.VELOCITY_Y])
+    overspeed = np.where(np.isfinite(limit), np.maximum(speed - np.nan_to_num(limit, posinf=1e9), 0.0), 0.0)
+    duration = float(result.time_s[-1] - result.time_s[0])
+    dt = float(np.mean(np.diff(result.time_s)))
+    sl = max(0.0, 1.0 - float(np.sum(overspeed[1:]) * dt) / (config.overspeed_scale_mps * max(duration, dt)))
+
+    comfort = _comfort(result, vehicle, config.comfort)
+    metrics = {
+        "no_at_fault_collisions": nc,
+        "drivable_area_compliance": dac,
+        "driving_direction_compliance": ddc,
+        "making_progress": emp,
+        "progress": ratio,
+        "time_to_collision": ttc,
+        "speed_limit_compliance": sl,
+        "comfort": comfort,
+    }
+    multiplier = float(np.prod([metrics[name] for name in MULTIPLIERS]))
+    weighted = sum(WEIGHTS[name] * metrics[name] for name in WEIGHTS) / sum(WEIGHTS.values())
+    return ScenarioScore(
+        result.token,
+        result.scenario_type,
+        result.planner,
+        result.reactive,
+        metrics,
+        multiplier * weighted,
+        tuple(events),
+    )
+
+
+def type_table(scores: Sequence[ScenarioScore]) -> Dict[str, Dict[str, float]]:
+    """Per scenario type (plus "all"): the number of scenarios, the mean score and every mean metric."""
+    groups: Dict[str, List[ScenarioScore]] = {}
+    for item in scores:
+        groups.setdefault(item.scenario_type, []).append(item)
+    table: Dict[str, Dict[str, float]] = {}
+    for name, items in [*sorted(groups.items()), ("all", list(scores))]:
+        if not items:
+            continue
+        row: Dict[str, float] = {"count": float(len(items)), "score": float(np.mean([i.score for i in items]))}
+        for metric in METRIC_NAMES:
+            row[metric] = float(np.mean([i.metrics[metric] for i in items]))
+        table[name] = row
+    return table

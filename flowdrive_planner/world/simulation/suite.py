@@ -1,0 +1,139 @@
+"""Evaluation suites (``config/suite/*.yaml``) and the parallel suite runner with per-scenario and per-type
+tables.
+
+A suite lists scenario types and a seed offset; case ``k`` of type ``i`` is the scenario of seed
+``seed_offset + 1000 * i + k`` generated with that type. Cases run in a process pool (``workers``); results come
+back in case order, so tables do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import logging
+import os
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
+
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from flowdrive_planner.world.simulation.baselines import make_planner
+from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
+from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore, score_simulation, type_table
+from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate_scenario
+
+__all__ = ["SuiteCase", "format_tables", "load_suite", "run_case", "run_suite", "suite_path", "write_results"]
+
+LOGGER = logging.getLogger(__name__)
+TYPE_SEED_STRIDE = 1000
+
+
+@dataclass(frozen=True)
+class SuiteCase:
+    """One scenario of a suite: its seed and type."""
+
+    seed: int
+    scenario_type: str
+
+
+def suite_path(name: str) -> Path:
+    """The YAML of suite ``name`` ("synthetic-val" -> ``suite/synthetic_val.yaml`` in the config package)."""
+    file_name = name.replace("-", "_") + ".yaml"
+    spec = importlib.util.find_spec("flowdrive_planner.config")
+    roots = [Path(p) for p in (spec.submodule_search_locations or [])] if spec is not None else []
+    roots.append(Path(__file__).resolve().parents[2] / "config")
+    for root in roots:
+        candidate = root / "suite" / file_name
+        if candidate.is_file():
+            return candidate
+    raise ValueError(f"suite_path: no suite named {name!r} (looked for suite/{file_name} in {[str(r) for r in roots]})")
+
+
+def load_suite(
+    name: str,
+    per_type: Optional[int] = None,
+    only_types: Optional[Sequence[str]] = None,
+) -> Tuple[List[SuiteCase], bool]:
+    """The cases of suite ``name`` and its reactive flag; optionally only the first ``per_type`` cases of each
+    type and only the types in ``only_types`` (seeds unchanged)."""
+    config = OmegaConf.load(suite_path(name))
+    types = list(config.types)
+    unknown = [t for t in types if t not in SCENARIO_TYPES]
+    unknown += [t for t in (only_types or ()) if t not in types]
+    if unknown:
+        raise ValueError(f"load_suite({name!r}).types: unknown scenario types {unknown}")
+    count = int(config.scenarios_per_type) if per_type is None else min(int(per_type), int(config.scenarios_per_type))
+    offset = int(config.seed_offset)
+    cases = [
+        SuiteCase(offset + TYPE_SEED_STRIDE * i + k, t)
+        for i, t in enumerate(types)
+        for k in range(count)
+        if only_types is None or t in only_types
+    ]
+    return cases, bool(OmegaConf.select(config, "simulation.reactive", default=False))
+
+
+def run_case(task: Tuple[SuiteCase, str, bool, Mapping[str, str]]) -> ScenarioScore:
+    """Generate, simulate and score one case (a picklable top-level function for the pool)."""
+    case, planner_name, reactive, options = task
+    scenario = generate_scenario(case.seed, case.scenario_type)
+    planner = make_planner(planner_name, scenario, options)
+    result = run_scenario(scenario, planner, SimulationConfig(reactive=reactive))
+    return score_simulation(result, scenario)
+
+
+def _init_worker(threads: int) -> None:
+    """Pool initializer: limit torch's intra-op threads of this worker process."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+def run_suite(
+    cases: Sequence[SuiteCase],
+    planner: str,
+    reactive: bool = False,
+    workers: int = 1,
+    progress: bool = True,
+    options: Optional[Mapping[str, str]] = None,
+) -> List[ScenarioScore]:
+    """Scores of ``planner`` (with its ``options``) on ``cases`` (in case order), with ``workers`` processes."""
+    tasks = [(case, planner, reactive, dict(options or {})) for case in cases]
+    pool = None
+    if workers > 1:
+        # Each worker gets its share of the cores: torch's default (every core in every process) oversubscribes
+        # them, and its spinning OpenMP threads then slow a pool down by more than an order of magnitude.
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        pool = get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(threads,))
+    try:
+        results: Iterator[ScenarioScore] = pool.imap(run_case, tasks) if pool is not None else map(run_case, tasks)
+        return list(tqdm(results, total=len(tasks), unit="scenario", disable=not progress, desc=planner))
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+
+
+def format_tables(scores: Sequence[ScenarioScore], per_scenario: bool = False) -> str:
+    """Markdown tables: per scenario type (and "all"), optionally every scenario."""
+    short = ["NC", "DAC", "DDC", "EMP", "EP", "TTC", "SL", "C"]
+    lines = ["| type | n | score | " + " | ".join(short) + " |", "|---" * (len(short) + 3) + "|"]
+    for name, row in type_table(scores).items():
+        values = " | ".join(f"{row[m]:.3f}" for m in METRIC_NAMES)
+        lines.append(f"| {name} | {int(row['count'])} | {row['score']:.4f} | {values} |")
+    if per_scenario:
+        lines += ["", "| token | type | score | " + " | ".join(short) + " |", "|---" * (len(short) + 3) + "|"]
+        for item in scores:
+            values = " | ".join(f"{item.metrics[m]:.2f}" for m in METRIC_NAMES)
+            lines.append(f"| {item.token} | {item.scenario_type} | {item.score:.4f} | {values} |")
+    return "\n".join(lines)
+
+
+def write_results(path: Path, scores: Sequence[ScenarioScore], meta: Dict[str, object]) -> None:
+    """JSON with the settings, the per-type table and every scenario's metrics."""
+    payload = {"meta": meta, "types": type_table(scores), "scenarios": [asdict(item) for item in scores]}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")

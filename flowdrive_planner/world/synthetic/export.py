@@ -1,0 +1,215 @@
+"""Dataset export: planning instants of generated scenarios -> FlowDrive features (the one feature path) + the
+expert's 4 s future + the scenario type, in sharded float32 ``.npz`` files with a JSON index.
+
+Shard ``k`` holds the scenarios with seeds ``first_seed + k * scenarios_per_shard ...`` and is computed on its own,
+so the files do not depend on the number of workers. Archives are written with fixed zip timestamps, hence the
+same settings give byte-identical files.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import zipfile
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Dict, Iterator, List, Mapping, Tuple
+
+import numpy as np
+from tqdm import tqdm
+
+from flowdrive_planner.features.build import build_features
+from flowdrive_planner.features.config import FeatureConfig
+from flowdrive_planner.features.layout import FlowDriveFeatures
+from flowdrive_planner.geometry import global_to_local_poses
+from flowdrive_planner.state_index import StateIndex
+from flowdrive_planner.world.synthetic.scenario import Scenario
+from flowdrive_planner.world.synthetic.scenarios import generate_scenario
+
+__all__ = [
+    "ExportConfig",
+    "export_dataset",
+    "load_shard",
+    "planning_instants",
+    "read_index",
+    "sample_features",
+    "scenario_samples",
+    "write_npz",
+]
+
+LOGGER = logging.getLogger(__name__)
+FORMAT = "flowdrive-synthetic-v1"
+FUTURE_STEPS = 40  # expert future poses (4 s at 0.1 s)
+INDEX_NAME = "index.json"
+
+
+@dataclass(frozen=True)
+class ExportConfig:
+    """Settings of :func:`export_dataset`.
+
+    Attributes:
+        num_scenarios: scenarios to generate.
+        first_seed: seed of the first scenario (training seeds must stay below the suites' seed offsets).
+        scenarios_per_shard: scenarios per ``.npz`` shard.
+        instant_stride_s: spacing of the planning instants within a scenario [s].
+        first_instant_s / last_instant_s: scenario times [s] of the first and last instant (the last one must
+            leave ``FUTURE_STEPS`` logged frames).
+        workers: worker processes (1 = in-process).
+        features: the feature settings.
+    """
+
+    num_scenarios: int
+    first_seed: int = 0
+    scenarios_per_shard: int = 16
+    instant_stride_s: float = 1.0
+    first_instant_s: float = 0.0
+    last_instant_s: float = 11.0
+    workers: int = 1
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+
+    def __post_init__(self) -> None:
+        if self.num_scenarios < 1 or self.scenarios_per_shard < 1 or self.workers < 1:
+            raise ValueError(
+                f"ExportConfig: expected num_scenarios, scenarios_per_shard and workers >= 1, got "
+                f"{self.num_scenarios}, {self.scenarios_per_shard}, {self.workers}"
+            )
+        if not 0.0 <= self.first_instant_s <= self.last_instant_s <= 11.0 or self.instant_stride_s <= 0:
+            raise ValueError(
+                "ExportConfig: expected 0 <= first_instant_s <= last_instant_s <= 11 s and instant_stride_s > 0, got "
+                f"{self.first_instant_s}, {self.last_instant_s}, {self.instant_stride_s}"
+            )
+
+
+def planning_instants(scenario: Scenario, config: ExportConfig) -> List[int]:
+    """Frame indices of the planning instants (each with 2 s of history and 4 s of logged future)."""
+    times = np.arange(config.first_instant_s, config.last_instant_s + 1e-9, config.instant_stride_s)
+    frames = [scenario.start_index + round(t / 0.1) for t in times]
+    return [f for f in frames if f + FUTURE_STEPS < scenario.num_frames]
+
+
+def expert_future(scenario: Scenario, index: int) -> np.ndarray:
+    """``[40, 3]`` expert rear-axle poses at ``index + 1 ... index + 40`` in the ego frame at ``index``."""
+    anchor = scenario.ego[index, StateIndex.X : StateIndex.HEADING + 1]
+    future = scenario.ego[index + 1 : index + 1 + FUTURE_STEPS, StateIndex.X : StateIndex.HEADING + 1]
+    return global_to_local_poses(future, anchor)
+
+
+def scenario_samples(scenario: Scenario, config: ExportConfig) -> Dict[str, List[np.ndarray]]:
+    """Per-key lists of float32 arrays (features in raw units, ``ego_agent_future``) plus metadata lists."""
+    columns: Dict[str, List[np.ndarray]] = {}
+    for index in planning_instants(scenario, config):
+        features = build_features(scenario.scene_at(index), config.features).to_official_dict()
+        features["ego_agent_future"] = expert_future(scenario, index)
+        for key, value in features.items():
+            columns.setdefault(key, []).append(np.asarray(value, dtype=np.float32))
+        columns.setdefault("scenario_type", []).append(np.array(scenario.scenario_type))
+        columns.setdefault("token", []).append(np.array(scenario.token))
+        columns.setdefault("frame", []).append(np.array(index, dtype=np.int32))
+    return columns
+
+
+def write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """An uncompressed ``.npz`` with fixed zip timestamps (byte-identical for equal arrays); atomic."""
+    temporary = path.with_suffix(path.suffix + ".tmp")
+    with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            with archive.open(info, "w", force_zip64=True) as handle:
+                np.lib.format.write_array(handle, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+    os.replace(temporary, path)
+
+
+def _shard(task: Tuple[int, int, ExportConfig]) -> Tuple[Dict[str, np.ndarray], int]:
+    """Stacked arrays of the scenarios ``[first, first + count)`` and the scenario count."""
+    first, count, config = task
+    columns: Dict[str, List[np.ndarray]] = {}
+    for seed in range(first, first + count):
+        for key, values in scenario_samples(generate_scenario(seed), config).items():
+            columns.setdefault(key, []).extend(values)
+    return {key: np.stack(values) for key, values in columns.items()}, count
+
+
+def export_dataset(output: Path, config: ExportConfig, progress: bool = True) -> Path:
+    """Generate ``config.num_scenarios`` scenarios into ``output`` (shards + ``index.json``); returns the index."""
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    tasks = []
+    for first in range(0, config.num_scenarios, config.scenarios_per_shard):
+        count = min(config.scenarios_per_shard, config.num_scenarios - first)
+        tasks.append((config.first_seed + first, count, config))
+    shards: List[Dict[str, object]] = []
+    type_counts: Dict[str, int] = {}
+    bar = tqdm(total=config.num_scenarios, unit="scenario", disable=not progress, desc="generate")
+    pool = get_context("spawn").Pool(config.workers) if config.workers > 1 else None
+    try:
+        results: Iterator[Tuple[Dict[str, np.ndarray], int]] = (
+            pool.imap(_shard, tasks) if pool is not None else map(_shard, tasks)
+        )
+        for shard, ((arrays, count), task) in enumerate(zip(results, tasks)):
+            name = f"shard_{shard:05d}.npz"
+            write_npz(output / name, arrays)
+            types, counts = np.unique(arrays["scenario_type"], return_counts=True)
+            for type_name, number in zip(types.tolist(), counts.tolist()):
+                type_counts[type_name] = type_counts.get(type_name, 0) + int(number)
+            shards.append(
+                {
+                    "file": name,
+                    "num_samples": int(arrays["ego_agent_future"].shape[0]),
+                    "first_seed": task[0],
+                    "num_scenarios": count,
+                }
+            )
+            bar.update(count)
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.close()
+            pool.join()
+    index = {
+        "format": FORMAT,
+        "num_samples": sum(int(s["num_samples"]) for s in shards),  # type: ignore[call-overload]
+        "num_scenarios": config.num_scenarios,
+        "first_seed": config.first_seed,
+        "instants": {
+            "first_s": config.first_instant_s,
+            "last_s": config.last_instant_s,
+            "stride_s": config.instant_stride_s,
+        },
+        "feature_config": asdict(config.features),
+        "future": {"key": "ego_agent_future", "steps": FUTURE_STEPS, "dt_s": 0.1, "channels": ["x", "y", "heading"]},
+        "scenario_types": dict(sorted(type_counts.items())),
+        "shards": shards,
+    }
+    path = output / INDEX_NAME
+    temporary = path.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
+    os.replace(temporary, path)
+    LOGGER.info("wrote %d samples of %d scenarios to %s", index["num_samples"], config.num_scenarios, output)
+    return path
+
+
+def read_index(path: Path) -> Dict[str, object]:
+    """The JSON index of an exported dataset (``index.json`` or its folder)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / INDEX_NAME
+    index = json.loads(path.read_text())
+    if index.get("format") != FORMAT:
+        raise ValueError(f"read_index: expected format {FORMAT!r} in {path}, got {index.get('format')!r}")
+    return dict(index)
+
+
+def load_shard(path: Path) -> Dict[str, np.ndarray]:
+    """All arrays of one shard (no pickles)."""
+    with np.load(path, allow_pickle=False) as archive:
+        return {key: archive[key] for key in archive.files}
+
+
+def sample_features(arrays: Mapping[str, np.ndarray], row: int) -> FlowDriveFeatures:
+    """The unbatched features of sample ``row`` of a loaded shard (official dtypes restored)."""
+    return FlowDriveFeatures.from_official_dict(
+        {key: value[row] for key, value in arrays.items() if key not in ("scenario_type", "token", "frame")}
+    )

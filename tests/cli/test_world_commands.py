@@ -1,0 +1,54 @@
+"""The generate / simulate / render subcommands, through their own parsers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import pytest
+
+from flowdrive_planner.cli import generate, render, simulate
+
+
+def _parse(argv: list) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="flowdrive")
+    subparsers = parser.add_subparsers(dest="command")
+    for register in (generate.register, simulate.register, render.register):
+        register(subparsers)
+    return parser.parse_args(argv)
+
+
+def test_generate_simulate_render(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    args = _parse(
+        ["generate", "--output", str(tmp_path / "data"), "--num-scenarios", "1", "--stride", "5", "--no-progress"]
+    )
+    assert args.func(args) == 0
+    assert json.loads((tmp_path / "data" / "index.json").read_text())["num_samples"] == 3
+    args = _parse(
+        [
+            "simulate",
+            "--planner",
+            "constant_velocity",
+            "--types",
+            "stopping_with_lead",
+            "--per-type",
+            "1",
+            "--output",
+            str(tmp_path / "scores.json"),
+            "--no-progress",
+        ]
+    )
+    assert args.func(args) == 0
+    assert "stopping_with_lead" in capsys.readouterr().out
+    assert json.loads((tmp_path / "scores.json").read_text())["meta"]["planner"] == "constant_velocity"
+    args = _parse(
+        ["render", "--seed", "2", "--time", "1.0", "--planner", "expert", "--output", str(tmp_path / "x.png")]
+    )
+    assert args.func(args) == 0 and (tmp_path / "x.png").stat().st_size > 10_000
+
+
+def test_generate_refuses_suite_seeds(tmp_path: Path) -> None:
+    args = _parse(["generate", "--output", str(tmp_path), "--first-seed", "999999999", "--num-scenarios", "5"])
+    with pytest.raises(ValueError, match="training seeds"):
+        args.func(args)

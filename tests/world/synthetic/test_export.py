@@ -1,0 +1,52 @@
+"""Dataset export: shards, index, byte-identical output, the expert future and features round trip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flowdrive_planner.features.build import build_features
+from flowdrive_planner.geometry import local_to_global_poses
+from flowdrive_planner.world.synthetic.export import (
+    ExportConfig,
+    export_dataset,
+    load_shard,
+    planning_instants,
+    read_index,
+    sample_features,
+)
+from flowdrive_planner.world.synthetic.scenarios import generate_scenario
+
+
+def test_export_is_byte_identical_and_complete(tmp_path: Path) -> None:
+    config = ExportConfig(num_scenarios=2, first_seed=5, scenarios_per_shard=1, instant_stride_s=5.0)
+    first = export_dataset(tmp_path / "a", config, progress=False)
+    export_dataset(tmp_path / "b", config, progress=False)
+    for name in ("index.json", "shard_00000.npz", "shard_00001.npz"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    index = read_index(first)
+    assert index["num_samples"] == 6 and index["num_scenarios"] == 2  # instants at 0, 5 and 10 s
+    shard = load_shard(tmp_path / "a" / "shard_00001.npz")
+    assert shard["ego_agent_future"].shape == (3, 40, 3) and shard["ego_agent_future"].dtype == np.float32
+    assert shard["lanes"].dtype == np.float32 and shard["lanes"].shape == (3, 70, 20, 12)
+    scenario = generate_scenario(6)
+    assert shard["scenario_type"].tolist() == [scenario.scenario_type] * 3
+    frame = int(shard["frame"][1])
+    assert frame == planning_instants(scenario, config)[1]
+    # The future is the logged ego in the frame of the instant.
+    future = local_to_global_poses(shard["ego_agent_future"][1].astype(np.float64), scenario.ego[frame, :3])
+    assert np.allclose(future[:, :2], scenario.ego[frame + 1 : frame + 41, :2], atol=1e-3)
+    # Features are those of the one feature path.
+    features = sample_features(shard, 1)
+    reference = build_features(scenario.scene_at(frame))
+    assert np.allclose(features.lanes.numpy(), reference.lanes.numpy(), atol=1e-5)
+    assert features.lanes_is_route.dtype == reference.lanes_is_route.dtype
+
+
+def test_bad_export_config_raises() -> None:
+    with pytest.raises(ValueError, match="num_scenarios"):
+        ExportConfig(num_scenarios=0)
+    with pytest.raises(ValueError, match="last_instant_s"):
+        ExportConfig(num_scenarios=1, last_instant_s=12.0)
