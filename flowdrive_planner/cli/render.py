@@ -54,7 +54,13 @@ def _render(args: argparse.Namespace) -> int:
         plan, candidates = result.plans[step].poses, result.plans[step].candidates
         title += f" ({args.planner})"
     path = render_scene(
-        args.output, scene, network=scenario.network, plan=plan, candidates=candidates, title=title, radius=args.radius
+        args.output,
+        scene,
+        road_network=scenario.road_network,
+        plan=plan,
+        candidates=candidates,
+        title=title,
+        radius=args.radius,
     )
     print(f"wrote {path}")
     return 0

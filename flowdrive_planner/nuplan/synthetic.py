@@ -74,7 +74,7 @@ STATIC_HEIGHT_M = 1.0  # [m] box height of static objects
 def synthetic_world(seed: int, scenario_type: str) -> Tuple[Scenario, SyntheticMap]:
     """The generated scenario of ``(seed, scenario_type)`` and its devkit map (a few cached per process)."""
     scenario = generate_scenario(int(seed), scenario_type)
-    return scenario, SyntheticMap(scenario.network, map_name=f"{MAP_PREFIX}{int(seed)}-{scenario_type}")
+    return scenario, SyntheticMap(scenario.road_network, map_name=f"{MAP_PREFIX}{int(seed)}-{scenario_type}")
 
 
 def scenario_token(seed: int, scenario_type: str) -> str:
@@ -360,7 +360,7 @@ class SyntheticScenario(AbstractScenario):
         time_us = self._time_point(frame).time_us
         return [
             TrafficLightStatusData(_LIGHTS[TrafficLightStatus(int(status))], int(self.map_api.devkit_id(lane)), time_us)
-            for lane, status in zip(source.network.signals.lane_ids, source.light_status[frame])
+            for lane, status in zip(source.road_network.signals.lane_ids, source.light_status[frame])
         ]
 
     def get_traffic_light_status_at_iteration(self, iteration: int) -> Generator[TrafficLightStatusData, None, None]:

@@ -1,4 +1,4 @@
-"""A synthetic :class:`~flowdrive_planner.world.synthetic.network.RoadNetwork` as a devkit ``AbstractMap``:
+"""A synthetic :class:`~flowdrive_planner.world.synthetic.road_network.RoadNetwork` as a devkit ``AbstractMap``:
 :class:`SyntheticMap`.
 
 Layers: LANE and LANE_CONNECTOR (our lanes, by ``is_connector``), ROADBLOCK and ROADBLOCK_CONNECTOR (our lanes grouped
@@ -36,7 +36,7 @@ from flowdrive_planner.nuplan.synthetic_map_objects import (
     SyntheticLane,
     SyntheticLaneConnector,
 )
-from flowdrive_planner.world.synthetic.network import RoadNetwork
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = ["SyntheticMap"]
 
@@ -45,14 +45,14 @@ class SyntheticMap(AbstractMap):
     """A devkit map over one synthetic road network (see the module docstring for the layers and ids).
 
     Args:
-        network: the network (its ``map`` is the :class:`MapView` answered here).
+        road_network: the network (its ``map`` is the :class:`MapView` answered here).
         map_name: the name reported as ``map_name``.
     """
 
-    def __init__(self, network: RoadNetwork, map_name: str = "synthetic") -> None:
-        self.network = network
+    def __init__(self, road_network: RoadNetwork, map_name: str = "synthetic") -> None:
+        self.road_network = road_network
         self._name = str(map_name)
-        view = network.map
+        view = road_network.map
         blocks: Dict[str, List[str]] = defaultdict(list)
         for lane in view.lanes:
             blocks[lane.roadblock_id].append(lane.id)
@@ -60,7 +60,7 @@ class SyntheticMap(AbstractMap):
         self._sources: Dict[str, str] = {}
         for source in list(blocks) + [lane.id for lane in view.lanes]:
             self._register(source)
-        self.signalled = frozenset(network.signals.lane_ids)
+        self.signalled = frozenset(road_network.signals.lane_ids)
         self._lanes: Dict[str, LaneGraphEdgeMapObject] = {}
         for lane in view.lanes:
             cls = SyntheticLaneConnector if lane.is_connector else SyntheticLane
@@ -85,7 +85,7 @@ class SyntheticMap(AbstractMap):
             return found
 
         intersections: List[MapObject] = []
-        for polygon in network.intersections:
+        for polygon in road_network.intersections:
             counter[0] += 1
             inside = [b for k, b in self._blocks.items() if k in connector_blocks and b.polygon.intersects(polygon)]
             signalled = any(i in self.signalled for b in inside for i in b.lane_ids)
@@ -97,8 +97,8 @@ class SyntheticMap(AbstractMap):
             SemanticMapLayer.ROADBLOCK: [b for k, b in self._blocks.items() if k not in connector_blocks],
             SemanticMapLayer.ROADBLOCK_CONNECTOR: [b for k, b in self._blocks.items() if k in connector_blocks],
             SemanticMapLayer.INTERSECTION: intersections,
-            SemanticMapLayer.CROSSWALK: list(areas(network.crosswalks)),
-            SemanticMapLayer.CARPARK_AREA: list(areas(network.pickup_dropoff)),
+            SemanticMapLayer.CROSSWALK: list(areas(road_network.crosswalks)),
+            SemanticMapLayer.CARPARK_AREA: list(areas(road_network.pickup_dropoff)),
             SemanticMapLayer.DRIVABLE_AREA: list(areas(view.drivable_area)),
         }
         self._trees = {

@@ -156,15 +156,15 @@ class _LaneMixin:
         return self.world.lane_object(other) if other is not None and self.world.has_lane(other) else None
 
     def is_left_of(self, other: Any) -> bool:
-        return self.world.network.left_neighbor.get(self.world.source_id(str(other.id))) == self.source.id
+        return self.world.road_network.left_neighbor.get(self.world.source_id(str(other.id))) == self.source.id
 
     def is_right_of(self, other: Any) -> bool:
-        return self.world.network.right_neighbor.get(self.world.source_id(str(other.id))) == self.source.id
+        return self.world.road_network.right_neighbor.get(self.world.source_id(str(other.id))) == self.source.id
 
     @property
     def adjacent_edges(self) -> Tuple[Optional[LaneGraphEdgeMapObject], Optional[LaneGraphEdgeMapObject]]:
-        network = self.world.network
-        return self._neighbor(dict(network.left_neighbor)), self._neighbor(dict(network.right_neighbor))
+        road_network = self.world.road_network
+        return self._neighbor(dict(road_network.left_neighbor)), self._neighbor(dict(road_network.right_neighbor))
 
     def get_width_left_right(self, point: Point2D, include_outside: bool = False) -> Tuple[float, float]:
         here = Point(point.x, point.y)
@@ -196,7 +196,7 @@ class SyntheticLaneConnector(_LaneMixin, LaneConnector):
 
     @property
     def turn_type(self) -> LaneConnectorType:
-        return _TURNS.get(self.world.network.movements.get(self.source.id, "straight"), LaneConnectorType.STRAIGHT)
+        return _TURNS.get(self.world.road_network.movements.get(self.source.id, "straight"), LaneConnectorType.STRAIGHT)
 
 
 class SyntheticBlock(RoadBlockGraphEdgeMapObject):
@@ -216,16 +216,16 @@ class SyntheticBlock(RoadBlockGraphEdgeMapObject):
         return self._polygon
 
     def _blocks(self, lane_ids: Sequence[str]) -> List[RoadBlockGraphEdgeMapObject]:
-        blocks = dict.fromkeys(self.world.network.lane(i).roadblock_id for i in lane_ids if self.world.has_lane(i))
+        blocks = dict.fromkeys(self.world.road_network.lane(i).roadblock_id for i in lane_ids if self.world.has_lane(i))
         return [self.world.block_object(b) for b in blocks if b != self.source_id]
 
     @property
     def incoming_edges(self) -> List[RoadBlockGraphEdgeMapObject]:
-        return self._blocks([p for i in self.lane_ids for p in self.world.network.lane(i).predecessors])
+        return self._blocks([p for i in self.lane_ids for p in self.world.road_network.lane(i).predecessors])
 
     @property
     def outgoing_edges(self) -> List[RoadBlockGraphEdgeMapObject]:
-        return self._blocks([s for i in self.lane_ids for s in self.world.network.lane(i).successors])
+        return self._blocks([s for i in self.lane_ids for s in self.world.road_network.lane(i).successors])
 
     @property
     def parallel_edges(self) -> List[GraphEdgeMapObject]:

@@ -48,7 +48,7 @@ def _fill(ax: Any, geometries: Sequence[object], **style: Any) -> None:
 def render_scene(
     output: Union[str, Path],
     scene: Scene,
-    network: Optional[object] = None,
+    road_network: Optional[object] = None,
     plan: Optional[np.ndarray] = None,
     candidates: Optional[np.ndarray] = None,
     route_lane_ids: Sequence[str] = (),
@@ -61,7 +61,7 @@ def render_scene(
     Args:
         output: PNG path (parent folders are created).
         scene: the scene (global frame); ego and agent histories are drawn as fading trails.
-        network: optional :class:`~flowdrive_planner.world.synthetic.network.RoadNetwork` for crosswalks and
+        road_network: optional :class:`~flowdrive_planner.world.synthetic.road_network.RoadNetwork` for crosswalks and
             pick-up/drop-off areas (anything with ``crosswalks`` / ``pickup_dropoff`` attributes).
         plan: optional ``[T, 3]`` global rear-axle poses of the selected plan.
         candidates: optional ``[K, T, 3]`` global poses of candidate trajectories.
@@ -79,8 +79,8 @@ def render_scene(
 
     lanes = scene.map.lanes
     _fill(ax, scene.map.drivable_area, facecolor="#c8c8c8", edgecolor="none", zorder=1)
-    if network is not None:
-        _fill(ax, getattr(network, "pickup_dropoff", ()), facecolor="#b7d3ea", edgecolor="#6b9ac4", zorder=1.5)
+    if road_network is not None:
+        _fill(ax, getattr(road_network, "pickup_dropoff", ()), facecolor="#b7d3ea", edgecolor="#6b9ac4", zorder=1.5)
     route = set(route_lane_ids) | {
         lane.id for lane in lanes if lane.roadblock_id in set(scene.route_roadblock_ids) and not route_lane_ids
     }
@@ -89,10 +89,10 @@ def render_scene(
     ax.add_collection(LineCollection(boundaries, colors="white", linewidths=1.0, zorder=3))
     centrelines = [lane.centerline for lane in lanes]
     ax.add_collection(LineCollection(centrelines, colors="#8c8c8c", linewidths=0.5, linestyles="--", zorder=3))
-    if network is not None:
+    if road_network is not None:
         _fill(
             ax,
-            getattr(network, "crosswalks", ()),
+            getattr(road_network, "crosswalks", ()),
             facecolor="white",
             edgecolor="#555555",
             hatch="||",

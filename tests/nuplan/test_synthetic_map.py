@@ -33,7 +33,7 @@ def _ego_point(world, frame: int = 20) -> Point2D:  # type: ignore[no-untyped-de
 def test_proximal_lanes_are_the_map_view_lanes_meeting_the_square_window(world) -> None:  # type: ignore[no-untyped-def]
     scenario, devkit_map = world
     assert isinstance(devkit_map, AbstractMap)
-    view = scenario.network.map
+    view = scenario.road_network.map
     for radius in (5.0, 30.0, 80.0):
         point = _ego_point(world)
         window = shapely.box(point.x - radius, point.y - radius, point.x + radius, point.y + radius)
@@ -56,7 +56,7 @@ def test_converted_lanes_round_trip_to_the_network_lanes(world) -> None:  # type
     converted = MapConverter(radius_m=60.0).map_view(devkit_map, point.x, point.y)
     assert len(converted.lanes) > 4
     for lane in converted.lanes:
-        source = scenario.network.map.lane(devkit_map.source_id(lane.id))
+        source = scenario.road_network.map.lane(devkit_map.source_id(lane.id))
         np.testing.assert_allclose(lane.centerline, source.centerline)
         np.testing.assert_allclose(lane.left_boundary, source.left_boundary)
         assert devkit_map.source_id(lane.roadblock_id) == source.roadblock_id
@@ -73,7 +73,7 @@ def test_blocks_group_lanes_by_roadblock_and_the_route_resolves(world) -> None: 
             block_id, SemanticMapLayer.ROADBLOCK_CONNECTOR
         )
         assert block is not None
-        members = {lane.id for lane in scenario.network.map.lanes if lane.roadblock_id == source_block}
+        members = {lane.id for lane in scenario.road_network.map.lanes if lane.roadblock_id == source_block}
         assert {devkit_map.source_id(lane.id) for lane in block.interior_edges} == members
         assert all(lane.get_roadblock_id() == block_id and lane.parent() is block for lane in block.interior_edges)
     route = [devkit_map.devkit_id(b) for b in scenario.route_roadblock_ids]
@@ -90,12 +90,12 @@ def test_drivable_area_intersections_and_lights(world) -> None:  # type: ignore[
     far = Point2D(point.x + 5000.0, point.y)
     assert not devkit_map.is_in_layer(far, SemanticMapLayer.DRIVABLE_AREA)
     _, distance = devkit_map.get_distance_to_nearest_map_object(far, SemanticMapLayer.DRIVABLE_AREA)
-    union = shapely.union_all(list(scenario.network.map.drivable_area))
+    union = shapely.union_all(list(scenario.road_network.map.drivable_area))
     assert distance == pytest.approx(union.distance(shapely.Point(far.x, far.y)))
     assert devkit_map.get_distance_to_nearest_map_object(point, SemanticMapLayer.STOP_LINE) == (None, None)
-    centre = scenario.network.intersections[0].representative_point()
+    centre = scenario.road_network.intersections[0].representative_point()
     assert devkit_map.is_in_layer(Point2D(centre.x, centre.y), SemanticMapLayer.INTERSECTION)
-    for lane_id in scenario.network.signals.lane_ids:
+    for lane_id in scenario.road_network.signals.lane_ids:
         connector = devkit_map.get_map_object(devkit_map.devkit_id(lane_id), SemanticMapLayer.LANE_CONNECTOR)
         assert isinstance(connector, SyntheticLaneConnector) and connector.has_traffic_lights()
         assert int(connector.id) > 0  # numeric ids, as TrafficLightStatusData keeps them
@@ -115,7 +115,7 @@ def test_baseline_paths_answer_nearest_queries_and_bad_ids_fail_by_name(world) -
     assert path.get_nearest_arc_length_from_position(Point2D(middle.x, middle.y)) == pytest.approx(0.5 * path.length)
     pose = path.get_nearest_pose_from_position(Point2D(middle.x, middle.y))
     assert (pose.x, pose.y) == pytest.approx((middle.x, middle.y))
-    assert len(path.discrete_path) == len(scenario.network.map.lane(devkit_map.source_id(lane.id)).centerline)
+    assert len(path.discrete_path) == len(scenario.road_network.map.lane(devkit_map.source_id(lane.id)).centerline)
     with pytest.raises(ValueError, match="no-such-lane"):
         devkit_map.devkit_id("no-such-lane")
     assert isinstance(devkit_map, SyntheticMap) and devkit_map.map_name == f"synthetic-{SEED}-{TYPE}"

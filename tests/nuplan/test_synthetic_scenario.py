@@ -107,8 +107,8 @@ def test_lights_and_route_use_the_map_ids(scenario: SyntheticScenario) -> None:
     source = scenario.source
     devkit_map = scenario.map_api
     lights = list(scenario.get_traffic_light_status_at_iteration(40))
-    assert len(lights) == len(source.network.signals.lane_ids)
-    for light, lane_id, status in zip(lights, source.network.signals.lane_ids, source.light_status[60]):
+    assert len(lights) == len(source.road_network.signals.lane_ids)
+    for light, lane_id, status in zip(lights, source.road_network.signals.lane_ids, source.light_status[60]):
         assert devkit_map.source_id(str(light.lane_connector_id)) == lane_id
         assert light.status.name == ["GREEN", "YELLOW", "RED", "UNKNOWN"][int(status)]
     route = scenario.get_route_roadblock_ids()

@@ -65,7 +65,7 @@ class ReactiveAgents(LogReplayAgents):
         self.poses = scenario.agents.poses.copy()
         self.velocities = scenario.agents.velocities.copy()
         self.valid = scenario.agents.valid.copy()
-        self.fleet = build_fleet(scenario.network, scenario.fleet_specs)
+        self.fleet = build_fleet(scenario.road_network, scenario.fleet_specs)
         start = scenario.start_index
         if self.fleet.count:
             state = scenario.fleet_state[start]

@@ -6,11 +6,11 @@
   changes, no nudging).
 - ``constant_velocity``: straight ahead at the current speed.
 
-- ``flowdrive`` / ``flowdrive_star``: :class:`~flowdrive_planner.world.simulation.flowdrive.FlowDrivePlanner` around a
+- ``flowdrive`` / ``flowdrive_star``: :class:`~.flowdrive.FlowDriveSimPlanner` around a
   ``FlowDriveCore`` loaded from ``options["checkpoint"]``.
 
 Other planners are named ``"package.module:factory"``; the factory is called with the scenario and the options
-mapping and must return an :class:`~flowdrive_planner.world.simulation.interface.AbstractPlanner`.
+mapping and must return an :class:`~flowdrive_planner.world.simulation.interface.SimPlanner`.
 """
 
 from __future__ import annotations
@@ -23,22 +23,22 @@ import numpy as np
 from flowdrive_planner.scene import AgentType, MapView, Scene
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.simulation.interface import (
-    AbstractPlanner,
-    PlannerInitialization,
-    PlannerInput,
-    Trajectory,
+    SimInput,
+    SimPlanner,
+    SimSetup,
+    SimTrajectory,
 )
 from flowdrive_planner.world.synthetic.agents import ObstacleKind, Obstacles
 from flowdrive_planner.world.synthetic.expert import ExpertDriver, ExpertIntent
 from flowdrive_planner.world.synthetic.maneuvers import extend_lanes
-from flowdrive_planner.world.synthetic.network import RoadNetwork
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 from flowdrive_planner.world.synthetic.scenario import Scenario
 
 __all__ = [
     "PLANNERS",
-    "ConstantVelocityPlanner",
-    "ExpertPlanner",
-    "IDMPlanner",
+    "ConstantVelocitySimPlanner",
+    "ExpertSimPlanner",
+    "IDMSimPlanner",
     "make_planner",
     "route_lane_sequence",
     "scene_obstacles",
@@ -109,19 +109,19 @@ def route_lane_sequence(map_view: MapView, route_roadblock_ids: Sequence[str], p
     return tuple(chain(best, 0))
 
 
-def _network(initialization: PlannerInitialization) -> RoadNetwork:
-    if not isinstance(initialization.network, RoadNetwork):
-        raise ValueError("PlannerInitialization.network: expected a synthetic RoadNetwork for this planner, got none")
-    return initialization.network
+def _road_network(initialization: SimSetup) -> RoadNetwork:
+    if not isinstance(initialization.road_network, RoadNetwork):
+        raise ValueError("SimSetup.road_network: expected a synthetic RoadNetwork for this planner, got none")
+    return initialization.road_network
 
 
-class _DriverPlanner(AbstractPlanner):
+class _DriverPlanner(SimPlanner):
     """Shared plumbing of the expert and IDM baselines (an :class:`ExpertDriver` behind the interface)."""
 
     def __init__(self) -> None:
         self.driver: Optional[ExpertDriver] = None
 
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         if self.driver is None:
             raise ValueError(f"{self.name()}: compute_trajectory called before initialize")
         scene, state = planner_input.scene, planner_input.ego_state
@@ -137,10 +137,10 @@ class _DriverPlanner(AbstractPlanner):
             PLAN_STEPS,
             curvature,
         )
-        return Trajectory(plan.time_s, plan.poses)
+        return SimTrajectory(plan.time_s, plan.poses)
 
 
-class ExpertPlanner(_DriverPlanner):
+class ExpertSimPlanner(_DriverPlanner):
     """The rule-based expert with the scenario's intent."""
 
     def __init__(self, intent: ExpertIntent) -> None:
@@ -150,47 +150,47 @@ class ExpertPlanner(_DriverPlanner):
     def name(self) -> str:
         return "expert"
 
-    def initialize(self, initialization: PlannerInitialization) -> None:
-        self.driver = ExpertDriver(_network(initialization), self.intent)
+    def initialize(self, initialization: SimSetup) -> None:
+        self.driver = ExpertDriver(_road_network(initialization), self.intent)
 
 
-class IDMPlanner(_DriverPlanner):
+class IDMSimPlanner(_DriverPlanner):
     """IDM lane following along the route (speed limit, curves, leads, red lights, crosswalks)."""
 
     def __init__(self) -> None:
         super().__init__()
-        self._initialization: Optional[PlannerInitialization] = None
+        self._initialization: Optional[SimSetup] = None
 
     def name(self) -> str:
         return "idm"
 
-    def initialize(self, initialization: PlannerInitialization) -> None:
+    def initialize(self, initialization: SimSetup) -> None:
         self._initialization = initialization
         self.driver = None
 
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         if self.driver is None:
             if self._initialization is None:
                 raise ValueError("idm: compute_trajectory called before initialize")
-            network = _network(self._initialization)
+            road_network = _road_network(self._initialization)
             lanes = route_lane_sequence(
-                network.map, self._initialization.route_roadblock_ids, planner_input.ego_state[:3]
+                road_network.map, self._initialization.route_roadblock_ids, planner_input.ego_state[:3]
             )
-            lanes = tuple(extend_lanes(network, list(lanes)))
-            self.driver = ExpertDriver(network, ExpertIntent(lanes, 1.0, nudge=False))
+            lanes = tuple(extend_lanes(road_network, list(lanes)))
+            self.driver = ExpertDriver(road_network, ExpertIntent(lanes, 1.0, nudge=False))
         return super().compute_trajectory(planner_input)
 
 
-class ConstantVelocityPlanner(AbstractPlanner):
+class ConstantVelocitySimPlanner(SimPlanner):
     """Straight ahead along the current heading at the current speed."""
 
     def name(self) -> str:
         return "constant_velocity"
 
-    def initialize(self, initialization: PlannerInitialization) -> None:
+    def initialize(self, initialization: SimSetup) -> None:
         del initialization
 
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         state = planner_input.ego_state
         speed = float(np.hypot(state[StateIndex.VELOCITY_X], state[StateIndex.VELOCITY_Y]))
         offsets = np.arange(PLAN_STEPS + 1) * PLAN_DT
@@ -203,11 +203,11 @@ class ConstantVelocityPlanner(AbstractPlanner):
             ],
             -1,
         )
-        return Trajectory(planner_input.time_s + offsets, poses)
+        return SimTrajectory(planner_input.time_s + offsets, poses)
 
 
-def _flowdrive(mode: str) -> Callable[[Scenario, Mapping[str, str]], AbstractPlanner]:
-    def factory(scenario: Scenario, options: Mapping[str, str]) -> AbstractPlanner:
+def _flowdrive(mode: str) -> Callable[[Scenario, Mapping[str, str]], SimPlanner]:
+    def factory(scenario: Scenario, options: Mapping[str, str]) -> SimPlanner:
         del scenario
         from flowdrive_planner.world.simulation.flowdrive import flowdrive_planner  # torch and the model: lazily
 
@@ -217,16 +217,16 @@ def _flowdrive(mode: str) -> Callable[[Scenario, Mapping[str, str]], AbstractPla
 
 
 # name -> factory(scenario, options); options are strings from the command line (e.g. checkpoint=PATH).
-PLANNERS: Dict[str, Callable[[Scenario, Mapping[str, str]], AbstractPlanner]] = {
-    "expert": lambda scenario, options: ExpertPlanner(scenario.intent),
-    "idm": lambda scenario, options: IDMPlanner(),
-    "constant_velocity": lambda scenario, options: ConstantVelocityPlanner(),
+PLANNERS: Dict[str, Callable[[Scenario, Mapping[str, str]], SimPlanner]] = {
+    "expert": lambda scenario, options: ExpertSimPlanner(scenario.intent),
+    "idm": lambda scenario, options: IDMSimPlanner(),
+    "constant_velocity": lambda scenario, options: ConstantVelocitySimPlanner(),
     "flowdrive": _flowdrive("flowdrive"),
     "flowdrive_star": _flowdrive("flowdrive_star"),
 }
 
 
-def make_planner(name: str, scenario: Scenario, options: Optional[Mapping[str, str]] = None) -> AbstractPlanner:
+def make_planner(name: str, scenario: Scenario, options: Optional[Mapping[str, str]] = None) -> SimPlanner:
     """A planner for ``scenario``: a registered name or ``"package.module:factory"`` (called with the scenario
     and the options mapping)."""
     options = dict(options or {})
@@ -236,7 +236,7 @@ def make_planner(name: str, scenario: Scenario, options: Optional[Mapping[str, s
         module_name, attribute = name.split(":", 1)
         factory = getattr(importlib.import_module(module_name), attribute)
         planner = factory(scenario, options)
-        if not isinstance(planner, AbstractPlanner):
-            raise ValueError(f"make_planner: {name} returned {type(planner).__name__}, expected an AbstractPlanner")
+        if not isinstance(planner, SimPlanner):
+            raise ValueError(f"make_planner: {name} returned {type(planner).__name__}, expected an SimPlanner")
         return planner
     raise ValueError(f"make_planner.name: expected one of {sorted(PLANNERS)} or 'module:factory', got {name!r}")

@@ -19,10 +19,10 @@ from flowdrive_planner.scoring.tracker import TrackerConfig, simulate
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.simulation.agents import LogReplayAgents, make_agents
 from flowdrive_planner.world.simulation.interface import (
-    AbstractPlanner,
-    PlannerInitialization,
-    PlannerInput,
-    Trajectory,
+    SimInput,
+    SimPlanner,
+    SimSetup,
+    SimTrajectory,
 )
 from flowdrive_planner.world.synthetic.scenario import HISTORY_FRAMES, SCENARIO_STEPS, STEP_S, Scenario
 
@@ -79,7 +79,7 @@ class SimulationResult:
     time_s: np.ndarray
     ego: np.ndarray
     agents: AgentTracks
-    plans: Tuple[Trajectory, ...]
+    plans: Tuple[SimTrajectory, ...]
     planner_time_s: np.ndarray
 
 
@@ -96,7 +96,7 @@ def _ego_history(states: np.ndarray, times: np.ndarray, scenario: Scenario) -> E
 
 
 def run_scenario(
-    scenario: Scenario, planner: AbstractPlanner, config: SimulationConfig = SimulationConfig()
+    scenario: Scenario, planner: SimPlanner, config: SimulationConfig = SimulationConfig()
 ) -> SimulationResult:
     """Simulate ``planner`` in closed loop on ``scenario``."""
     start = scenario.start_index
@@ -104,12 +104,10 @@ def run_scenario(
     states = np.array(scenario.ego[: end + 1], dtype=np.float64)  # log before start, simulated after
     agents = make_agents(scenario, config.reactive)
     planner.initialize(
-        PlannerInitialization(
-            scenario.network.map, scenario.route_roadblock_ids, scenario.mission_goal, scenario.network
-        )
+        SimSetup(scenario.road_network.map, scenario.route_roadblock_ids, scenario.mission_goal, scenario.road_network)
     )
     offsets = np.arange(config.reference_poses) * STEP_S
-    plans: List[Trajectory] = []
+    plans: List[SimTrajectory] = []
     timings = np.zeros(config.steps)
     for iteration in range(config.steps):
         index = start + iteration
@@ -119,12 +117,12 @@ def run_scenario(
             ego=_ego_history(states[first : index + 1], scenario.time_s[first : index + 1], scenario),
             agents=agents.window(index),
             static_objects=scenario.static_objects,
-            map=scenario.network.map,
+            map=scenario.road_network.map,
             traffic_lights=scenario.traffic_lights(index),
             route_roadblock_ids=scenario.route_roadblock_ids,
         )
         tic = time.perf_counter()
-        trajectory = planner.compute_trajectory(PlannerInput(iteration, now, scene, states[index].copy()))
+        trajectory = planner.compute_trajectory(SimInput(iteration, now, scene, states[index].copy()))
         timings[iteration] = time.perf_counter() - tic
         if config.record_plans:
             plans.append(trajectory)
@@ -186,7 +184,7 @@ def scene_at(result: SimulationResult, scenario: Scenario, step: int) -> Scene:
         ego=_ego_history(ego[frames], scenario.time_s[frames], scenario),
         agents=agents,
         static_objects=scenario.static_objects,
-        map=scenario.network.map,
+        map=scenario.road_network.map,
         traffic_lights=scenario.traffic_lights(index),
         route_roadblock_ids=scenario.route_roadblock_ids,
     )

@@ -12,16 +12,16 @@ import torch
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.planning.core import CoreConfig, FlowDriveCore
 from flowdrive_planner.world.simulation.interface import (
-    AbstractPlanner,
-    PlannerInitialization,
-    PlannerInput,
-    Trajectory,
+    SimInput,
+    SimPlanner,
+    SimSetup,
+    SimTrajectory,
 )
 
-__all__ = ["FlowDrivePlanner", "flowdrive_planner"]
+__all__ = ["FlowDriveSimPlanner", "flowdrive_planner"]
 
 
-class FlowDrivePlanner(AbstractPlanner):
+class FlowDriveSimPlanner(SimPlanner):
     """A :class:`FlowDriveCore` step per call; the sampling noise of step ``i`` is seeded with ``(seed, i)``.
 
     Args:
@@ -38,17 +38,17 @@ class FlowDrivePlanner(AbstractPlanner):
     def name(self) -> str:
         return self.label
 
-    def initialize(self, initialization: PlannerInitialization) -> None:
+    def initialize(self, initialization: SimSetup) -> None:
         del initialization
         self.core.reset()
 
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         generator = torch.Generator().manual_seed(self.seed * 1_000_003 + planner_input.iteration)
         plan = self.core.plan(planner_input.scene, generator)
         candidates = None
         if plan.candidates is not None:
             candidates = local_to_global_poses(plan.candidates, planner_input.scene.ego.pose)
-        return Trajectory(planner_input.time_s + plan.times_s, plan.poses, candidates)
+        return SimTrajectory(planner_input.time_s + plan.times_s, plan.poses, candidates)
 
 
 @lru_cache(maxsize=4)
@@ -57,7 +57,7 @@ def _core(checkpoint: str, checkpoint_format: str, mode: str) -> FlowDriveCore:
     return FlowDriveCore.from_checkpoint(checkpoint, CoreConfig(mode=mode), checkpoint_format=checkpoint_format)  # type: ignore[arg-type]
 
 
-def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDrivePlanner:
+def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDriveSimPlanner:
     """A FlowDrive planner in ``mode`` ("flowdrive" | "flowdrive_star") from ``options["checkpoint"]``."""
     checkpoint = options.get("checkpoint")
     if not checkpoint:
@@ -67,4 +67,4 @@ def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDrivePlanner
 
         checkpoint = str(embedded_checkpoint())
     core = _core(str(checkpoint), str(options.get("checkpoint_format", "flowdrive")), mode)
-    return FlowDrivePlanner(core, int(options.get("seed", 0)), mode)
+    return FlowDriveSimPlanner(core, int(options.get("seed", 0)), mode)

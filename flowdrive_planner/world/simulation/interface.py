@@ -1,6 +1,9 @@
-"""The planner interface of the embedded closed-loop simulator, in the spirit of the devkit's ``AbstractPlanner``:
-one instance per scenario, ``initialize`` once with the map, route and goal, then ``compute_trajectory`` every
-0.1 s from a history buffer (2 s of ego states and observations) and the current traffic lights.
+"""The planner interface of the embedded closed-loop simulator: one instance per scenario, ``initialize`` once with
+the map, route and goal, then ``compute_trajectory`` every 0.1 s from a history buffer (2 s of ego states and
+observations) and the current traffic lights.
+
+It follows the devkit's ``AbstractPlanner`` in spirit but has its own names (:class:`SimPlanner`,
+:class:`SimSetup`, :class:`SimInput`, :class:`SimTrajectory`), so that the devkit's names keep their devkit meaning.
 """
 
 from __future__ import annotations
@@ -15,29 +18,29 @@ from flowdrive_planner.geometry import wrap_angle
 from flowdrive_planner.scene import MapView, Scene
 from flowdrive_planner.validation import check_array
 
-__all__ = ["AbstractPlanner", "PlannerInitialization", "PlannerInput", "Trajectory"]
+__all__ = ["SimInput", "SimPlanner", "SimSetup", "SimTrajectory"]
 
 
 @dataclass(frozen=True, eq=False)
-class PlannerInitialization:
+class SimSetup:
     """What a planner receives once per scenario.
 
     Attributes:
         map: the map view (lanes, connectors, drivable area).
         route_roadblock_ids: mission route, in driving order.
         mission_goal: ``[3]`` goal pose (x, y, heading), far ahead on the route.
-        network: the synthetic :class:`~flowdrive_planner.world.synthetic.network.RoadNetwork` when simulating the
-            embedded world (crosswalks, signal plans, lane neighbours), else None.
+        road_network: the synthetic :class:`~flowdrive_planner.world.synthetic.road_network.RoadNetwork` when
+            simulating the embedded world (crosswalks, signal plans, lane neighbours), else None.
     """
 
     map: MapView
     route_roadblock_ids: Tuple[str, ...]
     mission_goal: np.ndarray
-    network: Optional[object] = None
+    road_network: Optional[object] = None
 
 
 @dataclass(frozen=True, eq=False)
-class PlannerInput:
+class SimInput:
     """What a planner receives at every step.
 
     Attributes:
@@ -54,7 +57,7 @@ class PlannerInput:
 
 
 @dataclass(frozen=True, eq=False)
-class Trajectory:
+class SimTrajectory:
     """A planned trajectory of global rear-axle poses with times (first pose = now).
 
     Attributes:
@@ -68,14 +71,16 @@ class Trajectory:
     candidates: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
-        times = check_array("Trajectory.time_s", self.time_s, (None,))
+        times = check_array("SimTrajectory.time_s", self.time_s, (None,))
         if times.shape[0] < 2 or not np.all(np.diff(times) > 0):
-            raise ValueError(f"Trajectory.time_s: expected >= 2 strictly increasing times, got {times.tolist()[:5]}...")
+            raise ValueError(
+                f"SimTrajectory.time_s: expected >= 2 strictly increasing times, got {times.tolist()[:5]}..."
+            )
         object.__setattr__(self, "time_s", times)
-        object.__setattr__(self, "poses", check_array("Trajectory.poses", self.poses, (times.shape[0], 3)))
+        object.__setattr__(self, "poses", check_array("SimTrajectory.poses", self.poses, (times.shape[0], 3)))
         if self.candidates is not None:
             object.__setattr__(
-                self, "candidates", check_array("Trajectory.candidates", self.candidates, (None, None, 3))
+                self, "candidates", check_array("SimTrajectory.candidates", self.candidates, (None, None, 3))
             )
 
     def interpolate(self, times_s: np.ndarray) -> np.ndarray:
@@ -87,7 +92,7 @@ class Trajectory:
         return np.stack([x, y, wrap_angle(np.interp(times, self.time_s, heading))], -1)
 
 
-class AbstractPlanner(ABC):
+class SimPlanner(ABC):
     """Base class of closed-loop planners (one instance per scenario)."""
 
     @abstractmethod
@@ -95,9 +100,9 @@ class AbstractPlanner(ABC):
         """A short name for tables."""
 
     @abstractmethod
-    def initialize(self, initialization: PlannerInitialization) -> None:
+    def initialize(self, initialization: SimSetup) -> None:
         """Receive the map, route and goal (called once, before the first step)."""
 
     @abstractmethod
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         """Plan from the current history buffer."""

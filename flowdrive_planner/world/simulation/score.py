@@ -97,7 +97,7 @@ def _lane_context(
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per frame: the tangent heading [rad] and speed limit [m/s] of the lane holding the ego centre (the one
     best aligned with the ego heading; NaN when off every lane) and the "several lanes" flag."""
-    lanes = scenario.network.map.lanes
+    lanes = scenario.road_network.map.lanes
     frames = center.shape[0]
     tangent = np.full(frames, np.nan)
     limit = np.full(frames, np.nan)
@@ -271,7 +271,7 @@ def score_simulation(
     coords = ego_box_coords(result.ego, vehicle)  # [F, 5, 2]
     center = coords[:, BoxPoint.CENTER]
     tangent, limit, several_lanes = _lane_context(result, scenario, center, coords[:, :4])
-    distance = shapely.distance(scenario.network.drivable_union(), shapely.points(coords[:, :4].reshape(-1, 2)))
+    distance = shapely.distance(scenario.road_network.drivable_union(), shapely.points(coords[:, :4].reshape(-1, 2)))
     off_road = (distance.reshape(-1, 4) > 1e-6).any(axis=1)
     dac = 0.0 if np.any(distance > config.drivable_tolerance_m) else 1.0
 
@@ -289,7 +289,7 @@ def score_simulation(
     worst = -float(min(sums.min(initial=0.0), 0.0))
     ddc = 1.0 if worst < config.direction_compliance_m else (0.5 if worst < config.direction_violation_m else 0.0)
 
-    path = scenario.network.path(scenario.intent.lane_ids)
+    path = scenario.road_network.path(scenario.intent.lane_ids)
     expert_center = ego_box_coords(
         scenario.ego[scenario.start_index : scenario.start_index + len(result.time_s)], vehicle
     )

@@ -27,8 +27,8 @@ from flowdrive_planner.world.synthetic.agents import (
 )
 from flowdrive_planner.world.synthetic.expert_config import ExpertConfig, ExpertIntent, ExpertPlan
 from flowdrive_planner.world.synthetic.maneuvers import bump_profile, gap_is_free, neighbor_sequence, quintic_decay
-from flowdrive_planner.world.synthetic.network import RoadNetwork
 from flowdrive_planner.world.synthetic.path import ReferencePath
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = ["ExpertConfig", "ExpertDriver", "ExpertIntent", "ExpertPlan"]
 
@@ -52,7 +52,7 @@ class ExpertDriver:
     """Stateful expert for one scenario (lane changes and overtakes are remembered between calls).
 
     Args:
-        network: the road network (lanes, neighbours, crosswalks, signals).
+        road_network: the road network (lanes, neighbours, crosswalks, signals).
         intent: route and behaviour.
         vehicle: ego geometry.
         config: tuning.
@@ -60,12 +60,12 @@ class ExpertDriver:
 
     def __init__(
         self,
-        network: RoadNetwork,
+        road_network: RoadNetwork,
         intent: ExpertIntent,
         vehicle: VehicleParameters = PACIFICA,
         config: Optional[ExpertConfig] = None,
     ) -> None:
-        self.network = network
+        self.road_network = road_network
         self.intent = intent
         self.vehicle = vehicle
         self.config = config if config is not None else ExpertConfig()
@@ -85,30 +85,30 @@ class ExpertDriver:
     ) -> bool:
         """:func:`gap_is_free` for the lane sequence ``target`` from arc length ``s_ego`` on the current lanes."""
         ego_xy = self.info(self.lanes).path.position(np.array(s_ego))
-        width = self.network.lane_widths.get(target[0], 3.5)
+        width = self.road_network.lane_widths.get(target[0], 3.5)
         return gap_is_free(self.info(target).path, ego_xy, width, self.vehicle, speed, obstacles, ignore)
 
     # ---------------------------------------------------------------------------------------------- path data
     def info(self, lanes: Tuple[str, ...]) -> _PathInfo:
         """Cached path, lane starts, stop lines, crosswalk spans and desired speeds of a lane sequence."""
         if lanes not in self._info:
-            network = self.network
-            path = network.path(lanes)
+            road_network = self.road_network
+            path = road_network.path(lanes)
             lengths = [
-                float(np.sum(np.linalg.norm(np.diff(network.lane(i).centerline, axis=0), axis=-1))) for i in lanes
+                float(np.sum(np.linalg.norm(np.diff(road_network.lane(i).centerline, axis=0), axis=-1))) for i in lanes
             ]
             starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]]) * path.length / max(sum(lengths), 1e-9)
-            signalled = set(network.signals.lane_ids)
+            signalled = set(road_network.signals.lane_ids)
             stops = [(float(start), lane) for start, lane in zip(starts, lanes) if lane in signalled]
             line = LineString(path.xy)
             spans = []
-            for polygon in network.crosswalks:
+            for polygon in road_network.crosswalks:
                 if line.intersects(polygon):
                     s, _ = path.project(shapely.get_coordinates(line.intersection(polygon)))
                     spans.append((float(s.min()), float(s.max()), polygon))
             grid = np.arange(int(np.ceil(path.length / COARSE_STEP_M)) + 60) * COARSE_STEP_M
             lane_index = np.clip(np.searchsorted(starts, grid, side="right") - 1, 0, len(lanes) - 1)
-            limits = np.array([network.lane(lane).speed_limit_mps or 13.4 for lane in lanes])[lane_index]
+            limits = np.array([road_network.lane(lane).speed_limit_mps or 13.4 for lane in lanes])[lane_index]
             allowed = speed_profile(path, limits, self.config.lateral_accel, self.config.idm.decel_comfort)
             step = max(round(2.0 / path.spacing), 1)
             coarse = ReferencePath.from_polyline(np.concatenate([path.xy[::step], path.xy[-1:]]), 2.0)
@@ -306,7 +306,7 @@ class ExpertDriver:
 
     def _drivable_beside(self, s: float, lateral: float) -> bool:
         point = self.info(self.lanes).path.frenet_to_global(np.array(s), np.array(lateral))
-        return bool(self.network.drivable_union().contains(Point(float(point[0]), float(point[1]))))  # type: ignore[attr-defined]
+        return bool(self.road_network.drivable_union().contains(Point(float(point[0]), float(point[1]))))  # type: ignore[attr-defined]
 
     def _stop_positions(
         self,
@@ -359,7 +359,7 @@ class ExpertDriver:
         if not self.lane_change_done and self.intent.lane_change is not None:
             earliest, side = self.intent.lane_change
             if time_s >= earliest:
-                target = neighbor_sequence(self.network, self.lanes[lane_index:], side)
+                target = neighbor_sequence(self.road_network, self.lanes[lane_index:], side)
                 if target is not None and self._gap_is_free(target, s0, speed, obstacles):
                     self.lane_change_done = True
                     self._switch(target)
@@ -369,7 +369,7 @@ class ExpertDriver:
         if self.overtake_state == "follow":
             lead = self._slow_lead(info, s0, speed, obstacles)
             if lead is not None:
-                target = neighbor_sequence(self.network, self.lanes[lane_index:], "left")
+                target = neighbor_sequence(self.road_network, self.lanes[lane_index:], "left")
                 if target is not None and self._gap_is_free(target, s0, speed, obstacles, ignore=lead):
                     self.overtake_state, self.overtaken = "passing", lead
                     self.return_lanes = self.lanes[lane_index:]
@@ -379,7 +379,7 @@ class ExpertDriver:
             s_lead, _ = info.path.project(obstacles.xy[row : row + 1], s0 - 60.0, s0 + 60.0)
             clearance = s0 - self.vehicle.rear_length - (s_lead[0] + 0.5 * obstacles.length[row])
             if clearance > max(8.0, 0.8 * speed):
-                target = neighbor_sequence(self.network, self.lanes[lane_index:], "right")
+                target = neighbor_sequence(self.road_network, self.lanes[lane_index:], "right")
                 if target is not None and self._gap_is_free(target, s0, speed, obstacles):
                     self.overtake_state = "done"
                     self._switch(target)

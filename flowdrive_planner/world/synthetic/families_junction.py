@@ -20,7 +20,6 @@ from flowdrive_planner.world.synthetic.family_base import (
     lanes_forward,
 )
 from flowdrive_planner.world.synthetic.intersections import build_intersection, random_intersection_spec
-from flowdrive_planner.world.synthetic.network import RoadNetwork
 from flowdrive_planner.world.synthetic.placement import (
     Occupancy,
     approach_lanes,
@@ -31,19 +30,20 @@ from flowdrive_planner.world.synthetic.placement import (
     road_route,
     stop_line_s,
 )
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 from flowdrive_planner.world.synthetic.world import ScenarioSetup
 
 
 def _junction(rng: np.random.Generator, movement: str, arms: Optional[int] = None) -> Tuple[RoadNetwork, str]:
     count = int(arms if arms is not None else (4 if rng.random() < 0.65 else 3))
-    network = build_intersection(random_intersection_spec(rng, count))
-    candidates = approach_lanes(network, movement)
-    return network, str(rng.choice(candidates))
+    road_network = build_intersection(random_intersection_spec(rng, count))
+    candidates = approach_lanes(road_network, movement)
+    return road_network, str(rng.choice(candidates))
 
 
-def _red_span(network: RoadNetwork, connector: str) -> float:
+def _red_span(road_network: RoadNetwork, connector: str) -> float:
     """Longest red time [s] before the green of ``connector`` starts (one cycle sampled at 0.1 s)."""
-    plan = network.signals.with_green_at(connector, 0.0)
+    plan = road_network.signals.with_green_at(connector, 0.0)
     times = np.arange(-plan.cycle_s, 0.0, 0.1)
     column = plan.lane_ids.index(connector)
     status = plan.status_array(times)[::-1, column]
@@ -53,7 +53,7 @@ def _red_span(network: RoadNetwork, connector: str) -> float:
 
 def _at_line(
     rng: np.random.Generator,
-    network: RoadNetwork,
+    road_network: RoadNetwork,
     approach: str,
     movement: str,
     green_at: float,
@@ -62,21 +62,21 @@ def _at_line(
 ) -> ScenarioSetup:
     """Ego on ``approach`` for ``movement``: stopped behind ``queue`` stopped vehicles at the line (or, with
     ``moving_speed`` > 0, approaching) with the connector turning green at ``green_at`` [s]."""
-    route = junction_route(network, approach, movement)
-    connector = network.successors_by_movement(approach)[movement]
-    green_at = min(green_at, _red_span(network, connector) - HISTORY_S - 1.0)
-    network = replace(network, signals=network.signals.with_green_at(connector, green_at))
-    stop = stop_line_s(network, route)
-    occupancy = Occupancy(network)
+    route = junction_route(road_network, approach, movement)
+    connector = road_network.successors_by_movement(approach)[movement]
+    green_at = min(green_at, _red_span(road_network, connector) - HISTORY_S - 1.0)
+    road_network = replace(road_network, signals=road_network.signals.with_green_at(connector, green_at))
+    stop = stop_line_s(road_network, route)
+    occupancy = Occupancy(road_network)
     specs: List[VehicleSpec] = []
     front = stop - 1.0
     for n in range(queue):
-        movements = sorted(network.successors_by_movement(approach))
+        movements = sorted(road_network.successors_by_movement(approach))
         spec = place_vehicle(
             rng,
             occupancy,
             f"veh_q{n}",
-            junction_route(network, approach, str(rng.choice(movements))),
+            junction_route(road_network, approach, str(rng.choice(movements))),
             front - 2.5,
             0.0,
             float(rng.uniform(0.8, 1.0)),
@@ -92,33 +92,33 @@ def _at_line(
     else:
         s0 = front - EGO.front_length
     ego_box(occupancy, route, s0)
-    status0 = network.signals.status_at(-HISTORY_S)
+    status0 = road_network.signals.status_at(-HISTORY_S)
     specs += junction_traffic(
-        rng, network, occupancy, {k: int(v) for k, v in status0.items()}, [], float(rng.uniform(0.5, 1.5)), "veh_j"
+        rng, road_network, occupancy, {k: int(v) for k, v in status0.items()}, [], float(rng.uniform(0.5, 1.5)), "veh_j"
     )
     factor = float(rng.uniform(0.85, 1.0))
-    setup = ScenarioSetup(network, ExpertIntent(route, factor), s0, moving_speed, specs)
-    return decorate(rng, setup, network, route, occupancy)
+    setup = ScenarioSetup(road_network, ExpertIntent(route, factor), s0, moving_speed, specs)
+    return decorate(rng, setup, road_network, route, occupancy)
 
 
 def starting_left_turn(rng: np.random.Generator) -> ScenarioSetup:
-    network, approach = _junction(rng, "left")
-    return _at_line(rng, network, approach, "left", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
+    road_network, approach = _junction(rng, "left")
+    return _at_line(rng, road_network, approach, "left", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
 
 
 def starting_right_turn(rng: np.random.Generator) -> ScenarioSetup:
-    network, approach = _junction(rng, "right")
-    return _at_line(rng, network, approach, "right", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
+    road_network, approach = _junction(rng, "right")
+    return _at_line(rng, road_network, approach, "right", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
 
 
 def starting_straight_traffic_light_intersection_traversal(rng: np.random.Generator) -> ScenarioSetup:
-    network, approach = _junction(rng, "straight")
+    road_network, approach = _junction(rng, "straight")
     if rng.random() < 0.5:
-        return _at_line(rng, network, approach, "straight", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
-    limit = network.lane(approach).speed_limit_mps or 13.4
+        return _at_line(rng, road_network, approach, "straight", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
+    limit = road_network.lane(approach).speed_limit_mps or 13.4
     return _at_line(
         rng,
-        network,
+        road_network,
         approach,
         "straight",
         -float(rng.uniform(1.0, 4.0)),
@@ -130,12 +130,12 @@ def starting_straight_traffic_light_intersection_traversal(rng: np.random.Genera
 def stationary_in_traffic(rng: np.random.Generator) -> ScenarioSetup:
     if rng.random() < 0.6:
         movement = str(rng.choice(["straight", "straight", "left", "right"]))
-        network, approach = _junction(rng, movement)
-        return _at_line(rng, network, approach, movement, float(rng.uniform(12.0, 22.0)), int(rng.integers(1, 4)))
-    network = draw_road(rng, speed_limit=float(rng.choice([8.9, 11.2, 13.4, 15.6])))
-    lane_k = int(rng.integers(0, lanes_forward(network)))
-    route = road_route(network, f"r0:0:f{lane_k}")
-    occupancy = Occupancy(network)
+        road_network, approach = _junction(rng, movement)
+        return _at_line(rng, road_network, approach, movement, float(rng.uniform(12.0, 22.0)), int(rng.integers(1, 4)))
+    road_network = draw_road(rng, speed_limit=float(rng.choice([8.9, 11.2, 13.4, 15.6])))
+    lane_k = int(rng.integers(0, lanes_forward(road_network)))
+    route = road_route(road_network, f"r0:0:f{lane_k}")
+    occupancy = Occupancy(road_network)
     release = float(rng.uniform(12.0, 25.0))
     front = float(rng.uniform(70.0, 120.0))
     specs: List[VehicleSpec] = []
@@ -158,8 +158,8 @@ def stationary_in_traffic(rng: np.random.Generator) -> ScenarioSetup:
         front = front - spec.length - float(rng.uniform(2.5, 3.5))
     s0 = front - EGO.front_length
     ego_box(occupancy, route, s0)
-    others = [road_route(network, f"r0:0:f{k}") for k in range(lanes_forward(network)) if k != lane_k]
-    specs += background_road_traffic(rng, network, occupancy, others, float(rng.uniform(0.5, 1.5)), "veh_f")
-    specs += background_road_traffic(rng, network, occupancy, backward_routes(network), 1.0, "veh_o")
-    setup = ScenarioSetup(network, ExpertIntent(route, 0.9), s0, 0.0, specs)
-    return decorate(rng, setup, network, route, occupancy)
+    others = [road_route(road_network, f"r0:0:f{k}") for k in range(lanes_forward(road_network)) if k != lane_k]
+    specs += background_road_traffic(rng, road_network, occupancy, others, float(rng.uniform(0.5, 1.5)), "veh_f")
+    specs += background_road_traffic(rng, road_network, occupancy, backward_routes(road_network), 1.0, "veh_o")
+    setup = ScenarioSetup(road_network, ExpertIntent(route, 0.9), s0, 0.0, specs)
+    return decorate(rng, setup, road_network, route, occupancy)

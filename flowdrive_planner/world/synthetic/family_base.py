@@ -10,7 +10,6 @@ import numpy as np
 
 from flowdrive_planner.scene import AgentType, StaticObjectType, VehicleParameters
 from flowdrive_planner.world.synthetic.agents import VehicleSpec
-from flowdrive_planner.world.synthetic.network import RoadNetwork
 from flowdrive_planner.world.synthetic.placement import (
     Occupancy,
     background_road_traffic,
@@ -19,6 +18,7 @@ from flowdrive_planner.world.synthetic.placement import (
     sidewalk_walkers,
     stop_line_s,
 )
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 from flowdrive_planner.world.synthetic.roads import build_road, random_road_spec
 from flowdrive_planner.world.synthetic.world import ScenarioSetup
 
@@ -53,17 +53,17 @@ def draw_road(
     return build_road(replace(spec, length=length, crosswalks=crosswalks, pickup_dropoff=pickup))
 
 
-def lanes_forward(network: RoadNetwork) -> int:
-    return sum(1 for lane in network.map.lanes if lane.id.startswith("r0:0:f"))
+def lanes_forward(road_network: RoadNetwork) -> int:
+    return sum(1 for lane in road_network.map.lanes if lane.id.startswith("r0:0:f"))
 
 
-def lanes_backward(network: RoadNetwork) -> int:
-    return sum(1 for lane in network.map.lanes if lane.id.startswith("r0:0:b"))
+def lanes_backward(road_network: RoadNetwork) -> int:
+    return sum(1 for lane in road_network.map.lanes if lane.id.startswith("r0:0:b"))
 
 
-def backward_routes(network: RoadNetwork) -> List[Tuple[str, ...]]:
-    last = max(int(lane.id.split(":")[1]) for lane in network.map.lanes)
-    return [road_route(network, f"r0:{last}:b{k}") for k in range(lanes_backward(network))]
+def backward_routes(road_network: RoadNetwork) -> List[Tuple[str, ...]]:
+    last = max(int(lane.id.split(":")[1]) for lane in road_network.map.lanes)
+    return [road_route(road_network, f"r0:{last}:b{k}") for k in range(lanes_backward(road_network))]
 
 
 def ego_box(occupancy: Occupancy, route: Tuple[str, ...], s0: float) -> None:
@@ -71,15 +71,19 @@ def ego_box(occupancy: Occupancy, route: Tuple[str, ...], s0: float) -> None:
 
 
 def decorate(
-    rng: np.random.Generator, setup: ScenarioSetup, network: RoadNetwork, route: Tuple[str, ...], occupancy: Occupancy
+    rng: np.random.Generator,
+    setup: ScenarioSetup,
+    road_network: RoadNetwork,
+    route: Tuple[str, ...],
+    occupancy: Occupancy,
 ) -> ScenarioSetup:
     """Sidewalk pedestrians, an oncoming cyclist and roadside objects."""
-    limit = min(stop_line_s(network, route) - 8.0, 220.0)
-    setup.walks += sidewalk_walkers(rng, network, route, int(rng.integers(0, 3)), "ped_side_", max_s=limit)
-    if network.kind in ("straight", "curved") and lanes_backward(network) and rng.random() < 0.3:
-        routes = backward_routes(network)
+    limit = min(stop_line_s(road_network, route) - 8.0, 220.0)
+    setup.walks += sidewalk_walkers(rng, road_network, route, int(rng.integers(0, 3)), "ped_side_", max_s=limit)
+    if road_network.kind in ("straight", "curved") and lanes_backward(road_network) and rng.random() < 0.3:
+        routes = backward_routes(road_network)
         outer = routes[-1]
-        width = network.lane_widths[outer[0]]
+        width = road_network.lane_widths[outer[0]]
         bike = place_vehicle(
             rng,
             occupancy,
@@ -94,11 +98,11 @@ def decorate(
         if bike is not None:
             setup.vehicles.append(bike)
     if rng.random() < 0.3:
-        path = network.path(route)
-        width = network.lane_widths[route[0]]
+        path = road_network.path(route)
+        width = road_network.lane_widths[route[0]]
         for n in range(int(rng.integers(1, 4))):
             s = float(rng.uniform(10.0, max(limit, 12.0)))
-            right = -(0.5 * width + 1.3 + outer_lanes_right(network, route[0]) * width)
+            right = -(0.5 * width + 1.3 + outer_lanes_right(road_network, route[0]) * width)
             point = path.frenet_to_global(np.array(s), np.array(right))
             kind = StaticObjectType(
                 int(
@@ -118,17 +122,17 @@ def decorate(
     return setup
 
 
-def outer_lanes_right(network: RoadNetwork, lane_id: str) -> int:
+def outer_lanes_right(road_network: RoadNetwork, lane_id: str) -> int:
     count, lane = 0, lane_id
-    while lane in network.right_neighbor:
-        lane = network.right_neighbor[lane]
+    while lane in road_network.right_neighbor:
+        lane = road_network.right_neighbor[lane]
         count += 1
     return count
 
 
 def road_base(
     rng: np.random.Generator,
-    network: RoadNetwork,
+    road_network: RoadNetwork,
     lane_k: int,
     s0: float,
     density: float,
@@ -137,18 +141,18 @@ def road_base(
 ) -> Tuple[Tuple[str, ...], Occupancy, List[VehicleSpec]]:
     """Ego route on forward lane ``lane_k``, an occupancy with the ego (and a reserved stretch ahead), and
     background traffic on the other forward lanes, behind the ego and on the backward lanes."""
-    route = road_route(network, f"r0:0:f{lane_k}")
-    occupancy = Occupancy(network) if occupancy is None else occupancy
+    route = road_route(road_network, f"r0:0:f{lane_k}")
+    occupancy = Occupancy(road_network) if occupancy is None else occupancy
     ego_box(occupancy, route, s0)
     if reserve_ahead > 0:
         occupancy.add(route, s0 + reserve_ahead / 2.0, reserve_ahead)
     specs: List[VehicleSpec] = []
-    others = [road_route(network, f"r0:0:f{k}") for k in range(lanes_forward(network)) if k != lane_k]
-    specs += background_road_traffic(rng, network, occupancy, others, density, "veh_f")
-    specs += background_road_traffic(rng, network, occupancy, [route], density * 0.5, "veh_b", (0.0, s0 - 10.0))
-    specs += background_road_traffic(rng, network, occupancy, backward_routes(network), density, "veh_o")
+    others = [road_route(road_network, f"r0:0:f{k}") for k in range(lanes_forward(road_network)) if k != lane_k]
+    specs += background_road_traffic(rng, road_network, occupancy, others, density, "veh_f")
+    specs += background_road_traffic(rng, road_network, occupancy, [route], density * 0.5, "veh_b", (0.0, s0 - 10.0))
+    specs += background_road_traffic(rng, road_network, occupancy, backward_routes(road_network), density, "veh_o")
     return route, occupancy, specs
 
 
-def speed_limit_of(network: RoadNetwork, route: Tuple[str, ...]) -> float:
-    return float(network.lane(route[0]).speed_limit_mps or 13.4)
+def speed_limit_of(road_network: RoadNetwork, route: Tuple[str, ...]) -> float:
+    return float(road_network.lane(route[0]).speed_limit_mps or 13.4)

@@ -15,7 +15,7 @@ import shapely
 from shapely.geometry import MultiPoint, Polygon
 
 from flowdrive_planner.geometry import wrap_angle
-from flowdrive_planner.world.synthetic.network import LaneSpec, MapBuilder, RoadNetwork, offset_polyline
+from flowdrive_planner.world.synthetic.road_network import LaneSpec, MapBuilder, RoadNetwork, offset_polyline
 from flowdrive_planner.world.synthetic.roads import RoadLanes, add_road
 from flowdrive_planner.world.synthetic.signals import SignalPlan
 

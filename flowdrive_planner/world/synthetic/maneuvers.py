@@ -8,40 +8,40 @@ import numpy as np
 
 from flowdrive_planner.scene import VehicleParameters
 from flowdrive_planner.world.synthetic.agents import ObstacleKind, Obstacles
-from flowdrive_planner.world.synthetic.network import RoadNetwork
 from flowdrive_planner.world.synthetic.path import ReferencePath
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = ["bump_profile", "extend_lanes", "gap_is_free", "neighbor_sequence", "quintic_decay"]
 
 MIN_ROUTE_M = 300.0  # a neighbour sequence is extended along successors up to this length [m]
 
 
-def _length(network: RoadNetwork, lane_id: str) -> float:
-    return float(np.sum(np.linalg.norm(np.diff(network.lane(lane_id).centerline, axis=0), axis=-1)))
+def _length(road_network: RoadNetwork, lane_id: str) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(road_network.lane(lane_id).centerline, axis=0), axis=-1)))
 
 
 def extend_lanes(
-    network: RoadNetwork,
+    road_network: RoadNetwork,
     lanes: List[str],
     min_length: float = MIN_ROUTE_M,
     prefer: Sequence[str] = ("straight", "right", "left"),
 ) -> List[str]:
     """Append successors (by movement preference) until the sequence is ``min_length`` [m] long or ends."""
-    total = sum(_length(network, lane) for lane in lanes)
+    total = sum(_length(road_network, lane) for lane in lanes)
     while total < min_length:
-        options = network.successors_by_movement(lanes[-1])
+        options = road_network.successors_by_movement(lanes[-1])
         choice = next((options[m] for m in prefer if m in options), None)
         if choice is None or choice in lanes:
             break
         lanes.append(choice)
-        total += _length(network, choice)
+        total += _length(road_network, choice)
     return lanes
 
 
-def neighbor_sequence(network: RoadNetwork, lanes: Sequence[str], side: str) -> Optional[Tuple[str, ...]]:
+def neighbor_sequence(road_network: RoadNetwork, lanes: Sequence[str], side: str) -> Optional[Tuple[str, ...]]:
     """The lanes beside ``lanes`` on ``side`` ("left" | "right") as long as neighbours exist, then extended
     along successors; None when the first lane has no neighbour on that side."""
-    mapping = network.left_neighbor if side == "left" else network.right_neighbor
+    mapping = road_network.left_neighbor if side == "left" else road_network.right_neighbor
     result: List[str] = []
     for lane in lanes:
         if lane not in mapping:
@@ -49,7 +49,7 @@ def neighbor_sequence(network: RoadNetwork, lanes: Sequence[str], side: str) -> 
         result.append(mapping[lane])
     if not result:
         return None
-    return tuple(extend_lanes(network, result))
+    return tuple(extend_lanes(road_network, result))
 
 
 def gap_is_free(

@@ -10,7 +10,7 @@ import numpy as np
 from flowdrive_planner.scene import AgentType, TrafficLightStatus
 from flowdrive_planner.world.synthetic.agents import IDMParameters, PedestrianWalk, VehicleSpec
 from flowdrive_planner.world.synthetic.maneuvers import extend_lanes
-from flowdrive_planner.world.synthetic.network import RoadNetwork
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = [
     "Occupancy",
@@ -25,9 +25,9 @@ __all__ = [
 ]
 
 
-def lane_length(network: RoadNetwork, lane_id: str) -> float:
+def lane_length(road_network: RoadNetwork, lane_id: str) -> float:
     """Centreline length [m]."""
-    return float(np.sum(np.linalg.norm(np.diff(network.lane(lane_id).centerline, axis=0), axis=-1)))
+    return float(np.sum(np.linalg.norm(np.diff(road_network.lane(lane_id).centerline, axis=0), axis=-1)))
 
 
 def vehicle_size(rng: np.random.Generator) -> Tuple[float, float]:
@@ -48,55 +48,55 @@ def driver_idm(rng: np.random.Generator) -> IDMParameters:
     )
 
 
-def road_route(network: RoadNetwork, first_lane: str) -> Tuple[str, ...]:
+def road_route(road_network: RoadNetwork, first_lane: str) -> Tuple[str, ...]:
     """``first_lane`` followed by its (straight-preferred) successors to the end of the map."""
-    return tuple(extend_lanes(network, [first_lane], min_length=1e9))
+    return tuple(extend_lanes(road_network, [first_lane], min_length=1e9))
 
 
-def approach_lanes(network: RoadNetwork, movement: str) -> List[str]:
+def approach_lanes(road_network: RoadNetwork, movement: str) -> List[str]:
     """Lanes that end at a connector with ``movement``, sorted by id."""
     return sorted(
         lane.id
-        for lane in network.map.lanes
+        for lane in road_network.map.lanes
         if not lane.is_connector
-        and movement in network.successors_by_movement(lane.id)
-        and network.movements.get(network.successors_by_movement(lane.id)[movement]) == movement
+        and movement in road_network.successors_by_movement(lane.id)
+        and road_network.movements.get(road_network.successors_by_movement(lane.id)[movement]) == movement
     )
 
 
-def junction_route(network: RoadNetwork, approach: str, movement: str) -> Tuple[str, ...]:
+def junction_route(road_network: RoadNetwork, approach: str, movement: str) -> Tuple[str, ...]:
     """All lanes upstream of ``approach`` (to the arm end), the connector with ``movement`` and the exit arm."""
     upstream: List[str] = [approach]
-    while network.lane(upstream[0]).predecessors:
-        previous = network.lane(upstream[0]).predecessors[0]
-        if network.lane(previous).is_connector or previous in upstream:
+    while road_network.lane(upstream[0]).predecessors:
+        previous = road_network.lane(upstream[0]).predecessors[0]
+        if road_network.lane(previous).is_connector or previous in upstream:
             break
         upstream.insert(0, previous)
-    connector = network.successors_by_movement(approach)[movement]
-    return tuple(extend_lanes(network, [*upstream, connector], min_length=1e9))
+    connector = road_network.successors_by_movement(approach)[movement]
+    return tuple(extend_lanes(road_network, [*upstream, connector], min_length=1e9))
 
 
-def stop_line_s(network: RoadNetwork, route: Sequence[str]) -> float:
+def stop_line_s(road_network: RoadNetwork, route: Sequence[str]) -> float:
     """Arc length [m] of the first connector start along ``route`` (the stop line), or the route length."""
     total = 0.0
     for lane_id in route:
-        if network.lane(lane_id).is_connector:
+        if road_network.lane(lane_id).is_connector:
             return total
-        total += lane_length(network, lane_id)
+        total += lane_length(road_network, lane_id)
     return total
 
 
 class Occupancy:
     """Longitudinal intervals taken on each lane, to place vehicles without overlap."""
 
-    def __init__(self, network: RoadNetwork) -> None:
-        self.network = network
+    def __init__(self, road_network: RoadNetwork) -> None:
+        self.road_network = road_network
         self.taken: Dict[str, List[Tuple[float, float]]] = {}
 
     def _pieces(self, route: Sequence[str], low: float, high: float) -> List[Tuple[str, float, float]]:
         pieces, start = [], 0.0
         for lane_id in route:
-            length = lane_length(self.network, lane_id)
+            length = lane_length(self.road_network, lane_id)
             if high >= start and low <= start + length:
                 pieces.append((lane_id, max(low, start) - start, min(high, start + length) - start))
             start += length
@@ -152,7 +152,7 @@ def place_vehicle(
 
 def background_road_traffic(
     rng: np.random.Generator,
-    network: RoadNetwork,
+    road_network: RoadNetwork,
     occupancy: Occupancy,
     routes: Sequence[Tuple[str, ...]],
     density: float,
@@ -162,11 +162,11 @@ def background_road_traffic(
     """Vehicles on each route, about ``density`` per 100 m, free-flowing near the speed limit."""
     specs: List[VehicleSpec] = []
     for route_index, route in enumerate(routes):
-        length = sum(lane_length(network, lane) for lane in route)
+        length = sum(lane_length(road_network, lane) for lane in route)
         count = int(rng.poisson(density * length / 100.0))
         for n in range(count):
             center = float(rng.uniform(max(s_range[0], 5.0), min(s_range[1], length - 20.0)))
-            limit = network.lane(route[0]).speed_limit_mps or 13.4
+            limit = road_network.lane(route[0]).speed_limit_mps or 13.4
             factor = float(rng.uniform(0.7, 1.0))
             speed = factor * limit * float(rng.uniform(0.85, 1.0))
             spec = place_vehicle(
@@ -179,7 +179,7 @@ def background_road_traffic(
 
 def junction_traffic(
     rng: np.random.Generator,
-    network: RoadNetwork,
+    road_network: RoadNetwork,
     occupancy: Occupancy,
     status0: Dict[str, int],
     exclude: Sequence[str],
@@ -190,20 +190,20 @@ def junction_traffic(
     yellow light at the start are slow enough to stop (or queued at the line)."""
     specs: List[VehicleSpec] = []
     approaches = sorted(
-        {lane for movement in ("straight", "left", "right") for lane in approach_lanes(network, movement)}
+        {lane for movement in ("straight", "left", "right") for lane in approach_lanes(road_network, movement)}
     )
     for index, approach in enumerate(approaches):
         if approach in exclude:
             continue
-        movements = sorted(network.successors_by_movement(approach))
+        movements = sorted(road_network.successors_by_movement(approach))
         for n in range(int(rng.poisson(per_arm))):
             movement = str(rng.choice(movements))
-            route = junction_route(network, approach, movement)
-            stop = stop_line_s(network, route)
-            connector = network.successors_by_movement(approach)[movement]
+            route = junction_route(road_network, approach, movement)
+            stop = stop_line_s(road_network, route)
+            connector = road_network.successors_by_movement(approach)[movement]
             red = status0.get(connector, int(TrafficLightStatus.GREEN)) != TrafficLightStatus.GREEN
             center = float(rng.uniform(10.0, stop - 8.0))
-            limit = network.lane(approach).speed_limit_mps or 13.4
+            limit = road_network.lane(approach).speed_limit_mps or 13.4
             factor = float(rng.uniform(0.7, 1.0))
             speed = factor * limit * float(rng.uniform(0.8, 1.0))
             if red:
@@ -219,7 +219,7 @@ def junction_traffic(
 
 def sidewalk_walkers(
     rng: np.random.Generator,
-    network: RoadNetwork,
+    road_network: RoadNetwork,
     route: Tuple[str, ...],
     count: int,
     prefix: str,
@@ -228,13 +228,13 @@ def sidewalk_walkers(
 ) -> List[PedestrianWalk]:
     """Pedestrians walking along the right side of ``route`` (up to ``max_s`` [m] along it), ``distance`` [m]
     beyond the right edge of the rightmost lane beside it."""
-    path = network.path(route)
+    path = road_network.path(route)
     lane = route[0]
     outer = 0
-    while lane in network.right_neighbor:
-        lane = network.right_neighbor[lane]
+    while lane in road_network.right_neighbor:
+        lane = road_network.right_neighbor[lane]
         outer += 1
-    width = network.lane_widths.get(route[0], 3.5)
+    width = road_network.lane_widths.get(route[0], 3.5)
     walkers = []
     for n in range(count):
         span = float(rng.uniform(25.0, 50.0))

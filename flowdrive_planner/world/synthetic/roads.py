@@ -15,7 +15,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 from shapely.geometry import Polygon
 
-from flowdrive_planner.world.synthetic.network import LaneSpec, MapBuilder, RoadNetwork, offset_polyline
+from flowdrive_planner.world.synthetic.road_network import LaneSpec, MapBuilder, RoadNetwork, offset_polyline
 
 __all__ = ["RoadLanes", "RoadSpec", "add_road", "build_road", "random_road_spec", "reference_line", "sample_between"]
 

@@ -26,7 +26,7 @@ from flowdrive_planner.scene import (
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.synthetic.agents import VehicleSpec
 from flowdrive_planner.world.synthetic.expert import ExpertIntent
-from flowdrive_planner.world.synthetic.network import RoadNetwork
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = ["HISTORY_FRAMES", "SCENARIO_STEPS", "STEP_S", "Scenario"]
 
@@ -43,12 +43,12 @@ class Scenario:
         token: unique name.
         scenario_type: nuPlan-style type label.
         seed: generator seed.
-        network: roads, lanes, crosswalks and signals.
+        road_network: roads, lanes, crosswalks and signals.
         time_s: ``[T]`` frame times [s] (``T = 171``: -2.0 ... 15.0).
         ego: ``[T, 11]`` expert ego states (StateIndex order).
         agents: tracks over all ``T`` frames (vehicles, bicycles, pedestrians, parked vehicles).
         static_objects: static obstacles (constant over the scenario).
-        light_status: ``[T, n]`` TrafficLightStatus values of ``network.signals.lane_ids``.
+        light_status: ``[T, n]`` TrafficLightStatus values of ``road_network.signals.lane_ids``.
         route_roadblock_ids: the mission route.
         intent: the expert's route and behaviour (used by the expert planner).
         fleet_specs: behaviour of the path-following agents, for reactive simulation.
@@ -61,7 +61,7 @@ class Scenario:
     token: str
     scenario_type: str
     seed: int
-    network: RoadNetwork
+    road_network: RoadNetwork
     time_s: np.ndarray
     ego: np.ndarray
     agents: AgentTracks
@@ -83,13 +83,13 @@ class Scenario:
     @property
     def mission_goal(self) -> np.ndarray:
         """``[3]`` goal pose: the end of the expert's route."""
-        path = self.network.path(self.intent.lane_ids)
+        path = self.road_network.path(self.intent.lane_ids)
         return np.concatenate([path.position(np.array(path.length)), [float(path.heading_at(np.array(path.length)))]])
 
     def traffic_lights(self, index: int) -> TrafficLights:
         """Light states at frame ``index``."""
         statuses = (TrafficLightStatus(int(v)) for v in self.light_status[index])
-        return TrafficLights(dict(zip(self.network.signals.lane_ids, statuses)))
+        return TrafficLights(dict(zip(self.road_network.signals.lane_ids, statuses)))
 
     def ego_history(self, index: int, frames: int = HISTORY_FRAMES) -> EgoState:
         """Expert ego history of ``frames`` frames ending at ``index`` (fewer at the start of the log)."""
@@ -127,7 +127,7 @@ class Scenario:
             ego=self.ego_history(index, frames),
             agents=self.agents_window(index, frames),
             static_objects=self.static_objects,
-            map=self.network.map,
+            map=self.road_network.map,
             traffic_lights=self.traffic_lights(index),
             route_roadblock_ids=self.route_roadblock_ids,
         )
@@ -159,7 +159,7 @@ class Scenario:
             [self.token, self.scenario_type, ",".join(self.agents.track_ids), ",".join(self.route_roadblock_ids)]
         )
         hasher.update(text.encode())
-        for lane in self.network.map.lanes:
+        for lane in self.road_network.map.lanes:
             hasher.update(lane.id.encode())
             hasher.update(np.ascontiguousarray(lane.centerline).tobytes())
         return hasher.hexdigest()

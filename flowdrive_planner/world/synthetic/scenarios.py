@@ -109,7 +109,7 @@ def check_scenario(scenario: Scenario) -> Optional[str]:
         hit = boxes_overlap(ego_box[:, None], boxes[None])
         if np.any(hit):
             return f"ego overlaps static object at t={scenario.time_s[np.argwhere(hit)[0][0]]:.1f} s"
-    union = scenario.network.drivable_union()
+    union = scenario.road_network.drivable_union()
     corners = ego_box.reshape(-1, 2)
     distance = shapely.distance(union, shapely.points(corners))
     if np.any(distance > 0.3):

@@ -23,7 +23,7 @@ from flowdrive_planner.world.synthetic.agents import (
     pedestrian_obstacles,
 )
 from flowdrive_planner.world.synthetic.expert import PACIFICA, ExpertConfig, ExpertDriver, ExpertIntent
-from flowdrive_planner.world.synthetic.network import RoadNetwork
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 from flowdrive_planner.world.synthetic.scenario import HISTORY_FRAMES, SCENARIO_STEPS, STEP_S, Scenario
 
 __all__ = ["ScenarioSetup", "build_fleet", "ego_obstacle", "ego_states_from_poses", "rollout", "static_obstacles"]
@@ -36,7 +36,7 @@ class ScenarioSetup:
     """Initial conditions of a scenario at the first logged frame (-2 s).
 
     Attributes:
-        network: the road layout (with its signal plan).
+        road_network: the road layout (with its signal plan).
         intent: the expert's route and behaviour.
         ego_s0: initial arc length of the ego rear axle along ``intent.lane_ids`` [m].
         ego_v0: initial ego speed [m/s].
@@ -46,7 +46,7 @@ class ScenarioSetup:
         walks: pedestrians.
     """
 
-    network: RoadNetwork
+    road_network: RoadNetwork
     intent: ExpertIntent
     ego_s0: float
     ego_v0: float
@@ -58,19 +58,20 @@ class ScenarioSetup:
     walks: List[PedestrianWalk] = field(default_factory=list)
 
 
-def build_fleet(network: RoadNetwork, specs: Sequence[VehicleSpec]) -> VehicleFleet:
-    """A :class:`VehicleFleet` for ``specs`` on ``network`` (paths, speed limits every 2 m, signalled stops)."""
+def build_fleet(road_network: RoadNetwork, specs: Sequence[VehicleSpec]) -> VehicleFleet:
+    """A :class:`VehicleFleet` for ``specs`` on ``road_network`` (paths, speed limits every 2 m, signalled stops)."""
     paths, limits, stops = [], [], []
-    signalled = {lane_id: column for column, lane_id in enumerate(network.signals.lane_ids)}
+    signalled = {lane_id: column for column, lane_id in enumerate(road_network.signals.lane_ids)}
     for spec in specs:
-        path = network.path(spec.lane_ids)
+        path = road_network.path(spec.lane_ids)
         lengths = [
-            float(np.sum(np.linalg.norm(np.diff(network.lane(i).centerline, axis=0), axis=-1))) for i in spec.lane_ids
+            float(np.sum(np.linalg.norm(np.diff(road_network.lane(i).centerline, axis=0), axis=-1)))
+            for i in spec.lane_ids
         ]
         starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]]) * path.length / max(sum(lengths), 1e-9)
         grid = np.arange(int(np.ceil(path.length / COARSE_STEP_M)) + 1) * COARSE_STEP_M
         lane_index = np.clip(np.searchsorted(starts, grid, side="right") - 1, 0, len(spec.lane_ids) - 1)
-        limit = np.array([network.lane(i).speed_limit_mps or 13.4 for i in spec.lane_ids])[lane_index]
+        limit = np.array([road_network.lane(i).speed_limit_mps or 13.4 for i in spec.lane_ids])[lane_index]
         paths.append(path)
         limits.append(limit)
         stops.append([(float(s), signalled[i]) for s, i in zip(starts, spec.lane_ids) if i in signalled])
@@ -147,13 +148,13 @@ def rollout(
     vehicle: VehicleParameters = PACIFICA,
 ) -> Scenario:
     """Simulate ``setup`` over the 2 s history and the 15 s scenario and return the logged :class:`Scenario`."""
-    network = setup.network
+    road_network = setup.road_network
     history = HISTORY_FRAMES - 1
     times = np.round(np.arange(-history, SCENARIO_STEPS + 1) * STEP_S, 10)
     frames = times.shape[0]
-    status = network.signals.status_array(times)
-    light_ids = network.signals.lane_ids
-    fleet = build_fleet(network, setup.vehicles)
+    status = road_network.signals.status_array(times)
+    light_ids = road_network.signals.lane_ids
+    fleet = build_fleet(road_network, setup.vehicles)
     statics = StaticObjects(
         np.array([int(kind) for kind, _, _ in setup.statics], dtype=np.int64),
         np.array([pose for _, pose, _ in setup.statics], dtype=np.float64).reshape(-1, 3),
@@ -161,7 +162,7 @@ def rollout(
     )
     fixed = static_obstacles(setup.parked, statics)
     walk_states = [walk.states(times) for walk in setup.walks]
-    driver = ExpertDriver(network, setup.intent, vehicle, config)
+    driver = ExpertDriver(road_network, setup.intent, vehicle, config)
     path = driver.info(tuple(setup.intent.lane_ids)).path
     pose = path.frenet_to_global(np.array(setup.ego_s0), np.array(0.0))
     speed, accel, curvature = float(setup.ego_v0), 0.0, float(path.curvature_at(np.array(setup.ego_s0)))
@@ -214,13 +215,13 @@ def rollout(
         token=token,
         scenario_type=scenario_type,
         seed=seed,
-        network=network,
+        road_network=road_network,
         time_s=times,
         ego=ego,
         agents=agents,
         static_objects=statics,
         light_status=status,
-        route_roadblock_ids=network.roadblocks_of(setup.intent.lane_ids),
+        route_roadblock_ids=road_network.roadblocks_of(setup.intent.lane_ids),
         intent=setup.intent,
         fleet_specs=tuple(setup.vehicles),
         fleet_rows=np.arange(n_fleet, dtype=np.int64),

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowdrive_planner.world.simulation.baselines import ConstantVelocityPlanner, make_planner, route_lane_sequence
+from flowdrive_planner.world.simulation.baselines import ConstantVelocitySimPlanner, make_planner, route_lane_sequence
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario, scene_at
-from flowdrive_planner.world.simulation.interface import Trajectory
+from flowdrive_planner.world.simulation.interface import SimTrajectory
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
 
@@ -31,7 +31,7 @@ def test_simulation_is_deterministic(follow) -> None:  # type: ignore[no-untyped
 
 
 def test_constant_velocity_keeps_speed_and_heading(follow) -> None:  # type: ignore[no-untyped-def]
-    result = run_scenario(follow, ConstantVelocityPlanner(), SimulationConfig(steps=40))
+    result = run_scenario(follow, ConstantVelocitySimPlanner(), SimulationConfig(steps=40))
     assert np.allclose(result.ego[:, 3], result.ego[0, 3], atol=0.05)
     assert np.allclose(result.ego[:, 2], result.ego[0, 2], atol=1e-3)
 
@@ -48,7 +48,7 @@ def test_reactive_agents_follow_their_log_when_the_ego_does(follow) -> None:  # 
 def test_reactive_follower_brakes_for_a_stopping_ego() -> None:
     scenario = generate_scenario(1, "stationary_in_traffic")
     # A stationary ego: the log replay and the IDM agents agree that nobody hits it.
-    result = run_scenario(scenario, ConstantVelocityPlanner(), SimulationConfig(reactive=True, steps=50))
+    result = run_scenario(scenario, ConstantVelocitySimPlanner(), SimulationConfig(reactive=True, steps=50))
     assert np.all(np.isfinite(result.agents.poses[result.agents.valid]))
 
 
@@ -61,14 +61,14 @@ def test_scene_at_matches_the_planner_input(follow) -> None:  # type: ignore[no-
 
 def test_route_lane_sequence_starts_under_the_ego(follow) -> None:  # type: ignore[no-untyped-def]
     pose = follow.ego[follow.start_index, :3]
-    lanes = route_lane_sequence(follow.network.map, follow.route_roadblock_ids, pose)
+    lanes = route_lane_sequence(follow.road_network.map, follow.route_roadblock_ids, pose)
     assert lanes[0] == follow.intent.lane_ids[0]
 
 
 def test_trajectory_validation_and_interpolation() -> None:
-    trajectory = Trajectory(np.array([0.0, 1.0]), np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.5]]))
+    trajectory = SimTrajectory(np.array([0.0, 1.0]), np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.5]]))
     assert np.allclose(trajectory.interpolate(np.array([0.5, 3.0])), [[1.0, 0.0, 0.25], [2.0, 0.0, 0.5]])
     with pytest.raises(ValueError, match="time_s"):
-        Trajectory(np.array([0.0, 0.0]), np.zeros((2, 3)))
+        SimTrajectory(np.array([0.0, 0.0]), np.zeros((2, 3)))
     with pytest.raises(ValueError, match="planner"):
         make_planner("nope", generate_scenario(0, "following_lane_without_lead"))

@@ -18,7 +18,7 @@ def test_render_writes_a_png(tmp_path: Path) -> None:
     path = render_scene(
         tmp_path / "sub" / "scene.png",
         scenario.scene_at(index),
-        network=scenario.network,
+        road_network=scenario.road_network,
         plan=plan,
         candidates=candidates,
         title="test",

@@ -9,13 +9,13 @@ import pytest
 
 from flowdrive_planner.scene import AgentTracks
 from flowdrive_planner.state_index import StateIndex
-from flowdrive_planner.world.simulation.baselines import ExpertPlanner, make_planner
+from flowdrive_planner.world.simulation.baselines import ExpertSimPlanner, make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, SimulationResult, run_scenario
 from flowdrive_planner.world.simulation.interface import (
-    AbstractPlanner,
-    PlannerInitialization,
-    PlannerInput,
-    Trajectory,
+    SimInput,
+    SimPlanner,
+    SimSetup,
+    SimTrajectory,
 )
 from flowdrive_planner.world.simulation.score import score_simulation, type_table
 from flowdrive_planner.world.simulation.suite import load_suite, run_suite
@@ -46,10 +46,10 @@ def test_constant_velocity_fails_turning_and_stopping(scenarios) -> None:  # typ
     assert score_simulation(run_scenario(right, make_planner("constant_velocity", right)), right).score <= 0.5
 
 
-class _Blind(ExpertPlanner):
+class _Blind(ExpertSimPlanner):
     """The expert's lane following with every obstacle ignored: it drives into its lead."""
 
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         assert self.driver is not None
         state = planner_input.ego_state
         plan = self.driver.plan(
@@ -61,7 +61,7 @@ class _Blind(ExpertPlanner):
             {},
             80,
         )
-        return Trajectory(plan.time_s, plan.poses)
+        return SimTrajectory(plan.time_s, plan.poses)
 
 
 def test_driving_into_a_stopped_lead_scores_zero(scenarios) -> None:  # type: ignore[no-untyped-def]
@@ -72,23 +72,23 @@ def test_driving_into_a_stopped_lead_scores_zero(scenarios) -> None:  # type: ig
     assert score.events[0][1] in ("ACTIVE_FRONT_COLLISION", "STOPPED_TRACK_COLLISION")
 
 
-class _Swerve(AbstractPlanner):
+class _Swerve(SimPlanner):
     """Veers to the right at the current speed (off the road within a few seconds)."""
 
     def name(self) -> str:
         return "swerve"
 
-    def initialize(self, initialization: PlannerInitialization) -> None:
+    def initialize(self, initialization: SimSetup) -> None:
         del initialization
 
-    def compute_trajectory(self, planner_input: PlannerInput) -> Trajectory:
+    def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         state = planner_input.ego_state
         t = np.arange(41) * 0.1
         speed = max(float(state[StateIndex.VELOCITY_X]), 5.0)
         heading = state[StateIndex.HEADING] - 0.15 * t
         steps = speed * 0.1 * np.stack([np.cos(heading), np.sin(heading)], -1)
         xy = state[:2] + np.concatenate([[[0.0, 0.0]], np.cumsum(steps[:-1], axis=0)])
-        return Trajectory(planner_input.time_s + t, np.concatenate([xy, heading[:, None]], -1))
+        return SimTrajectory(planner_input.time_s + t, np.concatenate([xy, heading[:, None]], -1))
 
 
 def test_swerving_off_road_loses_drivable_area(scenarios) -> None:  # type: ignore[no-untyped-def]
@@ -127,7 +127,7 @@ def test_the_log_itself_scores_one_and_overspeed_closed_form(scenarios) -> None:
     ego = scenario.ego[scenario.start_index :].copy()
     score = score_simulation(_log_result(scenario, ego), scenario)
     assert score.score == pytest.approx(1.0) and score.metrics["progress"] == pytest.approx(1.0)
-    limit = scenario.network.lane(scenario.intent.lane_ids[0]).speed_limit_mps
+    limit = scenario.road_network.lane(scenario.intent.lane_ids[0]).speed_limit_mps
     # Driving the logged path 1.115 m/s above the limit all the time: half the allowed overspeed integral.
     ego[:, StateIndex.VELOCITY_X] = limit + 0.5 * 2.23
     score = score_simulation(_log_result(scenario, ego), scenario)

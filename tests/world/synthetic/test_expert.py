@@ -14,8 +14,10 @@ from flowdrive_planner.world.synthetic.roads import RoadSpec, build_road
 
 
 def _road_driver() -> ExpertDriver:
-    network = build_road(RoadSpec(length=300.0, lanes_forward=1, lanes_backward=1, lane_width=3.5, speed_limit=13.4))
-    return ExpertDriver(network, ExpertIntent(tuple(f"r0:{k}:f0" for k in range(5))))
+    road_network = build_road(
+        RoadSpec(length=300.0, lanes_forward=1, lanes_backward=1, lane_width=3.5, speed_limit=13.4)
+    )
+    return ExpertDriver(road_network, ExpertIntent(tuple(f"r0:{k}:f0" for k in range(5))))
 
 
 def _box(x: float, y: float, kind: ObstacleKind, length: float = 4.6) -> Obstacles:
@@ -41,18 +43,18 @@ def test_stops_behind_a_stopped_vehicle() -> None:
 
 def test_stops_at_red_and_goes_on_green() -> None:
     spec = IntersectionSpec(arm_angles=(0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi), green_s=(10.0,) * 4)
-    network = build_intersection(spec)
-    approach = approach_lanes(network, "straight")[0]
-    route = junction_route(network, approach, "straight")
-    connector = network.successors_by_movement(approach)["straight"]
-    driver = ExpertDriver(network, ExpertIntent(route))
+    road_network = build_intersection(spec)
+    approach = approach_lanes(road_network, "straight")[0]
+    route = junction_route(road_network, approach, "straight")
+    connector = road_network.successors_by_movement(approach)["straight"]
+    driver = ExpertDriver(road_network, ExpertIntent(route))
     path = driver.info(route).path
-    stop = stop_line_s(network, route)
+    stop = stop_line_s(road_network, route)
     start = path.frenet_to_global(np.array(stop - 50.0), np.array(0.0))
     red = driver.plan(start, 8.0, 0.0, 0.0, Obstacles.concatenate([]), {connector: int(TrafficLightStatus.RED)}, 150)
     s, _ = path.project(red.poses[-1:, :2])
     assert red.speed[-1] < 0.05 and s[0] + driver.vehicle.front_length < stop
-    driver = ExpertDriver(network, ExpertIntent(route))
+    driver = ExpertDriver(road_network, ExpertIntent(route))
     green = driver.plan(
         start, 8.0, 0.0, 0.0, Obstacles.concatenate([]), {connector: int(TrafficLightStatus.GREEN)}, 150
     )
@@ -73,9 +75,9 @@ def test_nudges_around_a_parked_car() -> None:
 
 
 def test_lane_change_switches_lanes() -> None:
-    network = build_road(RoadSpec(length=300.0, lanes_forward=2, lanes_backward=1, lane_width=3.5))
+    road_network = build_road(RoadSpec(length=300.0, lanes_forward=2, lanes_backward=1, lane_width=3.5))
     route = tuple(f"r0:{k}:f1" for k in range(5))
-    driver = ExpertDriver(network, ExpertIntent(route, lane_change=(0.0, "left")))
+    driver = ExpertDriver(road_network, ExpertIntent(route, lane_change=(0.0, "left")))
     plan = driver.plan(np.array([10.0, -5.25, 0.0]), 10.0, 0.0, 0.0, Obstacles.concatenate([]), {}, 80)
     assert driver.lanes[0] == "r0:0:f0"
     assert plan.poses[-1, 1] == pytest.approx(-1.75, abs=0.1)

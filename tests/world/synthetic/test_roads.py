@@ -27,31 +27,31 @@ def test_straight_road_lanes_links_and_areas() -> None:
         crosswalks=(90.0,),
         pickup_dropoff=(40.0, 70.0),
     )
-    network = build_road(spec)
-    ids = {lane.id for lane in network.map.lanes}
+    road_network = build_road(spec)
+    ids = {lane.id for lane in road_network.map.lanes}
     assert ids == {f"r0:{seg}:{lane}" for seg in range(3) for lane in ("f0", "f1", "b0")}
-    lane = network.lane("r0:1:f1")
+    lane = road_network.lane("r0:1:f1")
     width = np.linalg.norm(lane.left_boundary - lane.right_boundary, axis=-1)
     assert np.allclose(width, 3.5)
     assert lane.centerline[0, 1] == pytest.approx(-5.25)  # forward lanes right of the median (heading 0)
-    assert network.lane("r0:0:f0").successors == ("r0:1:f0",)
-    assert network.lane("r0:1:b0").successors == ("r0:0:b0",)  # backward lanes run towards segment 0
-    assert np.allclose(network.lane("r0:0:f0").centerline[-1], network.lane("r0:1:f0").centerline[0])
-    assert network.left_neighbor["r0:0:f1"] == "r0:0:f0" and network.right_neighbor["r0:0:f0"] == "r0:0:f1"
-    assert "r0:0:b0" not in network.left_neighbor
-    assert network.lane("r0:2:f0").speed_limit_mps == pytest.approx(13.4)
-    assert len(network.crosswalks) == 1 and len(network.pickup_dropoff) == 1
-    union = network.drivable_union()
+    assert road_network.lane("r0:0:f0").successors == ("r0:1:f0",)
+    assert road_network.lane("r0:1:b0").successors == ("r0:0:b0",)  # backward lanes run towards segment 0
+    assert np.allclose(road_network.lane("r0:0:f0").centerline[-1], road_network.lane("r0:1:f0").centerline[0])
+    assert road_network.left_neighbor["r0:0:f1"] == "r0:0:f0" and road_network.right_neighbor["r0:0:f0"] == "r0:0:f1"
+    assert "r0:0:b0" not in road_network.left_neighbor
+    assert road_network.lane("r0:2:f0").speed_limit_mps == pytest.approx(13.4)
+    assert len(road_network.crosswalks) == 1 and len(road_network.pickup_dropoff) == 1
+    union = road_network.drivable_union()
     assert union.contains(Point(55.0, -8.0))  # inside the bay, right of the outer forward lane
     assert not union.contains(Point(55.0, -12.0))
-    assert network.roadblocks_of(("r0:0:f0", "r0:0:f1", "r0:1:f1")) == ("r0:0:f", "r0:1:f")
+    assert road_network.roadblocks_of(("r0:0:f0", "r0:0:f1", "r0:1:f1")) == ("r0:0:f", "r0:1:f")
 
 
 def test_curved_road_follows_curvature() -> None:
     spec = RoadSpec(length=200.0, curvature=((50.0, 0.0), (100.0, 1.0 / 100.0)))
-    network = build_road(spec)
-    assert network.kind == "curved"
-    path = network.path([f"r0:{k}:f0" for k in range(3)])
+    road_network = build_road(spec)
+    assert road_network.kind == "curved"
+    path = road_network.path([f"r0:{k}:f0" for k in range(3)])
     assert np.max(path.curvature) == pytest.approx(1.0 / (100.0 + 1.75), rel=0.05)
 
 
@@ -72,34 +72,34 @@ def test_bad_specs_raise() -> None:
 
 def test_four_way_connectors_movements_and_signals() -> None:
     spec = IntersectionSpec(lanes_in=(2, 1, 2, 1), lanes_out=(2, 1, 2, 1), green_s=(10.0, 10.0, 10.0, 10.0))
-    network = build_intersection(spec)
-    movements = list(network.movements.values())
+    road_network = build_intersection(spec)
+    movements = list(road_network.movements.values())
     # Per arm: straight lanes min(in, out of the opposite arm), one left, one right.
     assert (
         movements.count("straight") == 2 + 1 + 2 + 1 and movements.count("left") == 4 and movements.count("right") == 4
     )
-    for lane in network.map.lanes:
+    for lane in road_network.map.lanes:
         if lane.is_connector:
             (before,), (after,) = lane.predecessors, lane.successors
-            assert np.allclose(lane.centerline[0], network.lane(before).centerline[-1])
-            assert np.allclose(lane.centerline[-1], network.lane(after).centerline[0])
+            assert np.allclose(lane.centerline[0], road_network.lane(before).centerline[-1])
+            assert np.allclose(lane.centerline[-1], road_network.lane(after).centerline[0])
     # Curvature-continuous connectors: nearly straight at both ends of a turn.
-    left = next(lane for lane in network.map.lanes if network.movements.get(lane.id) == "left")
-    path = network.path([left.id])
+    left = next(lane for lane in road_network.map.lanes if road_network.movements.get(lane.id) == "left")
+    path = road_network.path([left.id])
     assert abs(path.curvature[0]) < 0.15 * np.max(np.abs(path.curvature))
     assert abs(path.curvature[-1]) < 0.15 * np.max(np.abs(path.curvature))
     # Split phasing: at any time at most one arm has green or yellow.
-    status = network.signals.status_array(np.arange(0.0, network.signals.cycle_s, 0.1))
-    arm = np.array([int(lane_id[1]) for lane_id in network.signals.lane_ids])
+    status = road_network.signals.status_array(np.arange(0.0, road_network.signals.cycle_s, 0.1))
+    arm = np.array([int(lane_id[1]) for lane_id in road_network.signals.lane_ids])
     for row in status:
         active = set(arm[row != TrafficLightStatus.RED])
         assert len(active) <= 1
 
 
 def test_t_junction_has_three_arms() -> None:
-    network = build_intersection(random_intersection_spec(np.random.default_rng(1), arms=3))
-    assert network.kind == "t_junction"
-    assert {lane_id[1] for lane_id in network.signals.lane_ids} == {"0", "1", "2"}
+    road_network = build_intersection(random_intersection_spec(np.random.default_rng(1), arms=3))
+    assert road_network.kind == "t_junction"
+    assert {lane_id[1] for lane_id in road_network.signals.lane_ids} == {"0", "1", "2"}
 
 
 def test_signal_plan_timing() -> None:

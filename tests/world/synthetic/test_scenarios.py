@@ -90,6 +90,6 @@ def test_rare_families_show_their_behaviour(name: str) -> None:
     elif name == "waiting_for_pedestrian_to_cross":
         assert speed.min() < 1.0
     else:
-        path = scenario.network.path(scenario.intent.lane_ids)
+        path = scenario.road_network.path(scenario.intent.lane_ids)
         _, lateral = path.project(scenario.ego[:, :2])
         assert lateral.max() > 0.3  # nudged left around the obstacle

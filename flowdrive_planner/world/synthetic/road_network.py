@@ -1,4 +1,4 @@
-"""The synthetic road network: a :class:`~flowdrive_planner.scene.MapView` plus what the scene map does not carry
+"""The synthetic road road_network: a :class:`~flowdrive_planner.scene.MapView` plus what the scene map does not carry
 (crosswalks, pick-up/drop-off areas, intersections, signal plans, lane neighbours), and the builder both the road
 and the intersection generators fill.
 """
