@@ -15,7 +15,7 @@ flow_drive_star:
   device: cpu                     # cpu | cuda | cuda:N | auto
   num_threads: null               # torch CPU threads per worker process (null: torch's default)
   output_horizon_s: 8.0           # [s] returned trajectory; > 4 s is extended at constant velocity (4.0 = official)
-  seed: 0                         # [-] sampling noise of step i uses seed + i
+  seed: 0                         # [-] sampling noise of step i uses seed * 1000003 + i
   random_weights: false           # true with checkpoint_path null: untrained network (smoke tests only)
   planner_name: null              # name results are filed under (null: flow_drive_star)
   features: null                  # FeatureConfig overrides (null: the released layout, docs/features.md)

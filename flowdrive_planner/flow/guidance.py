@@ -133,7 +133,7 @@ def horizon_weights(
     return torch.arange(1, horizon + 1, dtype=dtype, device=device) / horizon
 
 
-def _unit(vectors: torch.Tensor) -> torch.Tensor:
+def _unit_or_zero(vectors: torch.Tensor) -> torch.Tensor:
     norm = torch.linalg.vector_norm(vectors, dim=-1, keepdim=True)
     return torch.where(norm > 0, vectors / norm.clamp_min(torch.finfo(vectors.dtype).tiny), torch.zeros_like(vectors))
 
@@ -204,7 +204,7 @@ class ModeratedGuidance:
         attenuation = config.attenuation(ego_state).to(dtype)  # [B]
         per_row_lateral = (attenuation[:, None] * lateral[None, :]).reshape(batch * k)
         stretch = (torch.tensor(factors, dtype=dtype, device=device) - 1.0).repeat(batch)
-        heading = _unit(ego_pose[:, _COS : _SIN + 1]).repeat_interleave(k, dim=0)
+        heading = _unit_or_zero(ego_pose[:, _COS : _SIN + 1]).repeat_interleave(k, dim=0)
         tangents = lane_tangents
         per_scene = isinstance(tangents, torch.Tensor) and tangents.dim() == 3 and tangents.shape[0] == batch
         if per_scene and k > 1:
@@ -225,7 +225,7 @@ class ModeratedGuidance:
             if not isinstance(raw, torch.Tensor) or raw.shape != (*x_t.shape[:2], 2):
                 shape = list(raw.shape) if isinstance(raw, torch.Tensor) else type(raw).__name__
                 raise ValueError(f"lane_tangents: expected shape {[*x_t.shape[:2], 2]}, got {shape}")
-            tau = _unit(raw.to(x_t.dtype))
+            tau = _unit_or_zero(raw.to(x_t.dtype))
         normal = torch.stack((-tau[..., 1], tau[..., 0]), dim=-1)
         return tau, normal
 

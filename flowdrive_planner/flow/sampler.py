@@ -74,7 +74,7 @@ def _check_state(name: str, x: torch.Tensor) -> None:
         raise ValueError(f"{name}: expected a floating-point tensor, got {x.dtype}")
 
 
-def _integrate(
+def _euler_steps(
     velocity_fn: VelocityFn,
     x: torch.Tensor,
     context: Any,
@@ -124,7 +124,7 @@ def euler_sample(
     injections: Dict[int, Callable[[torch.Tensor], torch.Tensor]] = {}
     if guidance is not None:
         injections = dict.fromkeys(injection_steps(plan, guidance.injection_times), guidance)
-    return _integrate(velocity_fn, x0, context, plan, range(plan.num_steps), injections)
+    return _euler_steps(velocity_fn, x0, context, plan, range(plan.num_steps), injections)
 
 
 def _noise(
@@ -204,7 +204,7 @@ def sample_candidates(
 
     if mode == "independent":
         x = _noise(noise, batch, k, horizon, action_dim, generator, like)
-        x = _integrate(velocity_fn, x, context.repeat_interleave(k), plan, range(plan.num_steps), injections)
+        x = _euler_steps(velocity_fn, x, context.repeat_interleave(k), plan, range(plan.num_steps), injections)
         return x.reshape(batch, k, *x.shape[1:])
 
     if config is None or not steps:
@@ -213,7 +213,7 @@ def sample_candidates(
     first = min(steps)
     x = _noise(noise, batch, groups, horizon, action_dim, generator, like)
     # Up to and including the update of step `first`, all offsets of a group share one trajectory.
-    x = _integrate(velocity_fn, x, context.repeat_interleave(groups), plan, range(first + 1), {})
+    x = _euler_steps(velocity_fn, x, context.repeat_interleave(groups), plan, range(first + 1), {})
     x = injections[first](x.repeat_interleave(per_group, dim=0))
-    x = _integrate(velocity_fn, x, context.repeat_interleave(k), plan, range(first + 1, plan.num_steps), injections)
+    x = _euler_steps(velocity_fn, x, context.repeat_interleave(k), plan, range(first + 1, plan.num_steps), injections)
     return x.reshape(batch, k, *x.shape[1:])

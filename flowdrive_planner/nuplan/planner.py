@@ -41,7 +41,8 @@ from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
 from flowdrive_planner.nuplan.lightning_checkpoint import read_lightning_checkpoint
 from flowdrive_planner.nuplan.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
-from flowdrive_planner.planning.fallback import brake_along_path
+from flowdrive_planner.planning.fallback import brake_plan
+from flowdrive_planner.planning.seeding import step_generator
 
 __all__ = ["FlowDrivePlanner", "FlowDrivePlannerReport", "clear_network_cache", "load_network"]
 
@@ -144,7 +145,7 @@ class FlowDrivePlanner(AbstractPlanner):
         num_threads: torch CPU threads for this process (None: leave torch's setting).
         output_horizon_s: length [s] of the returned trajectory; beyond the core's plan (4 s) it is extended at
             constant velocity (8 s for the leaderboard's open-loop metrics; 4 s reproduces the official planner).
-        seed: noise seed; step ``i`` samples with ``seed + i`` (reproducible runs).
+        seed: noise seed; step ``i`` samples with :func:`~flowdrive_planner.planning.seeding.step_seed` ``(seed, i)``.
         core: the planner-step settings (a ``CoreConfig`` mapping, ``config/core/default.yaml``); None: defaults.
         conversion: devkit -> Scene settings (a ``ConversionConfig`` mapping); None: defaults.
         features: feature-path settings (a ``FeatureConfig`` mapping); None: defaults (the released layout).
@@ -271,7 +272,7 @@ class FlowDrivePlanner(AbstractPlanner):
                 raise RuntimeError("initialize() was not called")
             scene = self._converter.from_planner_input(current_input, self._initialization)
             converted = time.perf_counter()
-            generator = torch.Generator().manual_seed(self._seed + int(current_input.iteration.index))
+            generator = step_generator(self._seed, int(current_input.iteration.index))
             plan = self._core.plan(scene, generator)
             poses, times_s, fallback = plan.poses, plan.times_s, plan.fallback
             trajectory = self._trajectory(poses, times_s, ego_state)
@@ -301,7 +302,7 @@ class FlowDrivePlanner(AbstractPlanner):
         pose = np.array([ego_state.rear_axle.x, ego_state.rear_axle.y, ego_state.rear_axle.heading])
         speed = float(ego_state.dynamic_car_state.rear_axle_velocity_2d.x)
         try:
-            poses, _ = brake_along_path(pose, speed, times_s, config.fallback.deceleration_mps2)
+            poses = brake_plan(config.fallback, times_s, pose, speed)
             return self._trajectory(poses, times_s, ego_state)
         except Exception as error:  # non-finite ego state: hold the pose
             LOG.warning("FlowDrivePlanner: brake plan failed (%s); holding the current pose", error)

@@ -40,7 +40,7 @@ from flowdrive_planner.planning.candidates import (
     SamplingConfig,
     decode_candidates,
 )
-from flowdrive_planner.planning.fallback import FallbackConfig, brake_along_path
+from flowdrive_planner.planning.fallback import FallbackConfig, brake_plan
 from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_limit_at_ego
 from flowdrive_planner.planning.plan import Plan
 from flowdrive_planner.planning.postprocess import PostprocessConfig, Postprocessor
@@ -328,14 +328,8 @@ class FlowDriveCore:
         emergency = outcome is not None and bool(outcome.result.emergency_brake)
         if emergency:
             LOG.debug("emergency brake: the best candidate collides at fault within the brake horizon")
-            poses, _ = brake_along_path(
-                ego_pose,
-                scene.ego.speed,
-                self.times_s,
-                self.config.fallback.emergency_deceleration_mps2,
-                brake_path(progress.route, progress.lane),
-                self.config.fallback,
-            )
+            path = brake_path(progress.route, progress.lane)
+            poses = brake_plan(self.config.fallback, self.times_s, ego_pose, scene.ego.speed, path, emergency=True)
             chosen = None
         else:
             chosen = 0 if best is None else best
@@ -367,11 +361,9 @@ class FlowDriveCore:
                 progress.route = route_centerline(scene)
                 progress.lane = current_lane(scene, progress.route)
             path = brake_path(progress.route, progress.lane)
-            poses, _ = brake_along_path(
-                ego_pose, scene.ego.speed, self.times_s, config.fallback.deceleration_mps2, path, config.fallback
-            )
+            poses = brake_plan(config.fallback, self.times_s, ego_pose, scene.ego.speed, path)
         except Exception:  # the map itself is unusable: brake straight ahead
-            poses, _ = brake_along_path(ego_pose, scene.ego.speed, self.times_s, config.fallback.deceleration_mps2)
+            poses = brake_plan(config.fallback, self.times_s, ego_pose, scene.ego.speed)
         candidates = progress.candidates
         if candidates is None or candidates.shape[1:] != (config.horizon_steps, 3):
             candidates = None

@@ -22,7 +22,13 @@ import numpy as np
 from flowdrive_planner.geometry import wrap_angle
 from flowdrive_planner.validation import known_fields
 
-__all__ = ["FallbackConfig", "brake_along_path", "braking_distance", "project_on_path"]
+__all__ = [
+    "FallbackConfig",
+    "brake_along_path",
+    "brake_plan",
+    "braking_distance",
+    "project_on_path",
+]
 
 
 @dataclass(frozen=True)
@@ -157,3 +163,23 @@ def brake_along_path(
     stopped = distances <= 0.0
     poses[stopped] = ego_pose
     return poses, True
+
+
+def brake_plan(
+    config: FallbackConfig,
+    times_s: np.ndarray,
+    ego_pose: np.ndarray,
+    speed_mps: float,
+    path: Optional[np.ndarray] = None,
+    emergency: bool = False,
+) -> np.ndarray:
+    """The brake plan of a planning step, the one way every planner builds it: global rear-axle poses ``[N, 3]`` at
+    ``times_s [N]`` braking at ``config.deceleration_mps2`` (``emergency``: ``config.emergency_deceleration_mps2``)
+    along ``path`` ``[P, 2]`` when it is usable, else straight ahead (:func:`brake_along_path`).
+
+    Raises:
+        ValueError: a non-finite ``ego_pose`` or ``speed_mps``.
+    """
+    deceleration = config.emergency_deceleration_mps2 if emergency else config.deceleration_mps2
+    poses, _ = brake_along_path(ego_pose, speed_mps, times_s, deceleration, path, config)
+    return poses

@@ -181,7 +181,7 @@ def bound_speed_profile(
     return torch.stack(bounded, dim=-1)
 
 
-def _unit(vectors: torch.Tensor, min_norm: float, fallback: torch.Tensor) -> torch.Tensor:
+def _unit_or_fallback(vectors: torch.Tensor, min_norm: float, fallback: torch.Tensor) -> torch.Tensor:
     """Unit vectors ``[..., 2]``; where the norm is below ``min_norm``, ``fallback`` (already unit)."""
     norm = torch.linalg.vector_norm(vectors, dim=-1, keepdim=True)
     return torch.where(norm > min_norm, vectors / norm.clamp_min(min_norm), fallback)
@@ -232,7 +232,7 @@ def enforce_speed_bounds(
     bounded = bound_speed_profile(raw_speeds, initial_speed, speed_limit_mps, config)
     changed = bounded != raw_speeds
     changed = torch.cat([changed[..., :1] | first_changed[..., None], changed[..., 1:]], dim=-1)
-    directions = _unit(velocities, config.min_segment_m / config.dt_s, heading_direction)
+    directions = _unit_or_fallback(velocities, config.min_segment_m / config.dt_s, heading_direction)
     corrected = directions * (bounded * config.dt_s)[..., None]
     new_segments = torch.where(changed[..., None], corrected, segments)
     new_positions = torch.cumsum(new_segments, dim=-2)

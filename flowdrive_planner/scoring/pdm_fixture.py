@@ -94,7 +94,7 @@ def _polygon(entry: Mapping[str, Any]) -> Polygon:
     return Polygon(np.asarray(entry["exterior"], dtype=np.float64))
 
 
-def _polygons(entries: List[Mapping[str, Any]]) -> Tuple[Polygon, ...]:
+def _fixture_polygons(entries: List[Mapping[str, Any]]) -> Tuple[Polygon, ...]:
     return tuple(_polygon(entry) for entry in entries)
 
 
@@ -131,7 +131,7 @@ def _context(data: Mapping[str, Any]) -> ScoringContext:
     area = data["drivable_area"]
     drivable = DrivableArea(
         ids=tuple(area["ids"]),
-        polygons=_polygons(area["polygons"]),
+        polygons=_fixture_polygons(area["polygons"]),
         on_route=np.asarray(area["on_route"], dtype=bool),
         speed_limit_mps=np.array([limits.get(str(area_id), np.nan) for area_id in area["ids"]]),
     )
@@ -141,8 +141,8 @@ def _context(data: Mapping[str, Any]) -> ScoringContext:
         obstacles=obstacles,
         drivable_area=drivable,
         centerline=np.asarray(data["centerline"]["path"], dtype=np.float64)[:, :2],
-        intersections=_polygons(data["intersections"]["polygons"]),
-        red_lights=RedLights(tuple(red["lane_connector_ids"]), _polygons(red["polygons"])),
+        intersections=_fixture_polygons(data["intersections"]["polygons"]),
+        red_lights=RedLights(tuple(red["lane_connector_ids"]), _fixture_polygons(red["polygons"])),
         collided_tokens=frozenset(data["collided_track_ids"]),
         vehicle=vehicle,
         dt=float(data["meta"]["proposal_sampling"]["interval_length"]),

@@ -79,7 +79,7 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(angle), np.cos(angle))
 
 
-def _integrate(initial: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
+def _cumulative_profile(initial: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
     """``[K, n+1]`` profile from ``initial`` ``[K]`` and per-step ``rates`` ``[K, n]``."""
     steps = np.cumsum(rates * dt, axis=-1)
     return initial[:, None] + np.concatenate([np.zeros_like(initial)[:, None], steps], axis=-1)
@@ -127,7 +127,7 @@ def fit_reference_profiles(poses: np.ndarray, dt: float, config: TrackerConfig =
         ..., 0
     ]
     acceleration = solution[:, 1:]
-    velocity = _integrate(solution[:, 0], acceleration, dt)
+    velocity = _cumulative_profile(solution[:, 0], acceleration, dt)
 
     lower = np.repeat(np.tri(count)[None], num_candidates, axis=0)
     lower[:, :, 0] = velocity * dt
@@ -137,7 +137,7 @@ def fit_reference_profiles(poses: np.ndarray, dt: float, config: TrackerConfig =
     lower_t = lower.transpose(0, 2, 1)
     solution = np.linalg.solve(lower_t @ lower + penalty, lower_t @ heading_step[..., None])[..., 0]
     curvature_rate = solution[:, 1:]
-    curvature = _integrate(solution[:, 0], curvature_rate, dt)
+    curvature = _cumulative_profile(solution[:, 0], curvature_rate, dt)
     return ReferenceProfiles(velocity, acceleration, curvature, curvature_rate)
 
 
@@ -233,7 +233,7 @@ def simulate(
         lever = horizon * dt  # velocity after holding the acceleration over the horizon: v + lever * a
         accel = -1.0 / (lever * config.q_longitudinal * lever + config.r_longitudinal) * lever
         accel = accel * config.q_longitudinal * (velocity - reference_velocity)
-        horizon_velocity = _integrate(velocity, np.repeat(accel[:, None], horizon, axis=1), dt)[:, :horizon]
+        horizon_velocity = _cumulative_profile(velocity, np.repeat(accel[:, None], horizon, axis=1), dt)[:, :horizon]
         steering_rate = _lateral_command(lateral_state, horizon_velocity, curvatures, dt, wheel_base, config)
         stopping = (reference_velocity <= config.stopping_velocity) & (velocity <= config.stopping_velocity)
         accel = np.where(stopping, -config.stopping_gain * (velocity - reference_velocity), accel)

@@ -158,7 +158,7 @@ def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Pat
     return path
 
 
-def _load(root: Path) -> Dict[str, Mapping[str, Any]]:
+def _read_evaluations(root: Path) -> Dict[str, Mapping[str, Any]]:
     return {p.stem: json.loads(p.read_text()) for p in sorted((Path(root) / "eval").glob("*.json"))}
 
 
@@ -173,7 +173,7 @@ def render_report(plan: AblationPlan, commands: Sequence[str], title: str = "Bal
     """Markdown: the mean scores of every evaluation found under ``plan.root/eval``, then one per-type table per
     (mode, reactivity) with the baseline beside each strategy, then the reproduction ``commands``."""
     wanted = {evaluation_name(item, plan.per_type) for item in evaluations(plan)}
-    results = {name: entry for name, entry in _load(plan.root).items() if name in wanted}
+    results = {name: entry for name, entry in _read_evaluations(plan.root).items() if name in wanted}
     if not results:
         raise FileNotFoundError(f"ablation report: no evaluations of this plan under {Path(plan.root) / 'eval'}")
     lines = [f"## {title}", ""]

@@ -37,7 +37,7 @@ import torch
 from flowdrive_planner.features.layout import EgoChannel, FlowDriveFeatures
 from flowdrive_planner.scene import VehicleParameters
 from flowdrive_planner.training.quintic import evaluate_quintic, quintic_coefficients
-from flowdrive_planner.training.recenter import recenter, recenter_future, wrap_angle
+from flowdrive_planner.training.recenter import recenter, recenter_future, wrap_angle_tensor
 
 __all__ = [
     "STATE_NAMES",
@@ -166,11 +166,11 @@ def perturb_ego_state(
     steering = torch.atan(yaw_rate * config.wheel_base_m / torch.where(slow, torch.ones_like(vx), vx.abs()))
     steering = torch.where(slow, torch.zeros_like(steering), steering.clamp(-config.max_steering, config.max_steering))
     moved = torch.cat([moved[:, :_VX], vx[:, None], moved[:, _VY:_STEER], steering[:, None], yaw_rate[:, None]], 1)
-    moved[:, _YAW] = wrap_angle(moved[:, _YAW])
+    moved[:, _YAW] = wrap_angle_tensor(moved[:, _YAW])
     return torch.where(selected[:, None], moved, state), selected
 
 
-def _unit(heading: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+def _cos_sin(heading: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
     return torch.cos(heading), torch.sin(heading)
 
 
@@ -189,7 +189,7 @@ def refit_future(future: torch.Tensor, state: torch.Tensor, config: Augmentation
     start_heading = torch.atan2(target[:, 1] - state[:, _Y], target[:, 0] - state[:, _X])
     speed0 = torch.hypot(state[:, _VX], state[:, _VY])
     accel0 = state[:, _AX] if config.signed_acceleration else torch.hypot(state[:, _AX], state[:, _AY])
-    cos0, sin0 = _unit(start_heading)
+    cos0, sin0 = _cos_sin(start_heading)
     normal0 = speed0 * state[:, _YAW_RATE]
 
     # end state at pose n: second-order backward differences of poses n-2, n-1, n (exact for quadratic motion)

@@ -16,7 +16,7 @@ import torch
 
 from flowdrive_planner.features.layout import AgentChannel, EgoChannel, FlowDriveFeatures, LaneChannel, StaticChannel
 
-__all__ = ["recenter", "recenter_future", "se2_inverse", "wrap_angle"]
+__all__ = ["recenter", "recenter_future", "se2_inverse", "wrap_angle_tensor"]
 
 Frame = Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 Pair = Tuple[int, int]
@@ -35,8 +35,8 @@ _LANE_VECTORS: Sequence[Pair] = (
 )
 
 
-def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
-    """Angles wrapped to (-pi, pi] [rad]."""
+def wrap_angle_tensor(angle: torch.Tensor) -> torch.Tensor:
+    """Angles wrapped to (-pi, pi] [rad] on tensors (the torch counterpart of ``geometry.wrap_angle``)."""
     return angle - 2.0 * math.pi * torch.ceil((angle - math.pi) / (2.0 * math.pi))
 
 
@@ -53,7 +53,7 @@ def se2_inverse(pose: torch.Tensor) -> torch.Tensor:
     _check_pose(pose, None)
     x, y, yaw = pose.unbind(-1)
     c, s = torch.cos(yaw), torch.sin(yaw)
-    return torch.stack([-(c * x + s * y), s * x - c * y, wrap_angle(-yaw)], dim=-1)
+    return torch.stack([-(c * x + s * y), s * x - c * y, wrap_angle_tensor(-yaw)], dim=-1)
 
 
 def _frame(pose: torch.Tensor, like: torch.Tensor) -> Frame:
@@ -93,7 +93,7 @@ def recenter_future(future: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"future: expected shape [B, T, 3] (x, y, heading), got {shape}")
     _check_pose(pose, future.shape[0])
     out = _transform(future, pose, (0, 1), (), keep_padding=False)
-    out[..., 2] = wrap_angle(future[..., 2] - pose[:, 2:3].to(future.dtype))
+    out[..., 2] = wrap_angle_tensor(future[..., 2] - pose[:, 2:3].to(future.dtype))
     return out
 
 

@@ -31,7 +31,7 @@ _EGO_COLOR = "#e377c2"
 _PLAN_COLOR = "#9400d3"
 
 
-def _polygons(geometry: object) -> Sequence[Polygon]:
+def _polygon_parts(geometry: object) -> Sequence[Polygon]:
     if isinstance(geometry, Polygon):
         return [geometry]
     if isinstance(geometry, MultiPolygon):
@@ -40,7 +40,7 @@ def _polygons(geometry: object) -> Sequence[Polygon]:
 
 
 def _fill(ax: Any, geometries: Sequence[object], **style: Any) -> None:
-    patches = [PolygonPatch(np.asarray(p.exterior.coords), closed=True) for g in geometries for p in _polygons(g)]
+    patches = [PolygonPatch(np.asarray(p.exterior.coords), closed=True) for g in geometries for p in _polygon_parts(g)]
     if patches:
         ax.add_collection(PatchCollection(patches, **style))
 

@@ -11,7 +11,7 @@ import torch
 from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.training.augmentation import AugmentationConfig, augment, perturb_ego_state, refit_future
 from flowdrive_planner.training.quintic import evaluate_quintic, quintic_coefficients
-from flowdrive_planner.training.recenter import recenter, recenter_future, se2_inverse, wrap_angle
+from flowdrive_planner.training.recenter import recenter, recenter_future, se2_inverse, wrap_angle_tensor
 from tests.training.helpers import arc_future, random_features
 
 ZERO = AugmentationConfig(low=(0.0,) * 9, high=(0.0,) * 9, probability=1.0)
@@ -106,7 +106,9 @@ def test_recentring_is_an_exact_se2_round_trip_and_keeps_padding() -> None:
     _equal(back, features, atol=2e-5)
     future_back = recenter_future(recenter_future(future, pose), se2_inverse(pose))
     torch.testing.assert_close(future_back[..., :2], future[..., :2], atol=2e-5, rtol=0)
-    torch.testing.assert_close(wrap_angle(future_back[..., 2] - future[..., 2]), torch.zeros(5, 40), atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        wrap_angle_tensor(future_back[..., 2] - future[..., 2]), torch.zeros(5, 40), atol=1e-5, rtol=0
+    )
 
 
 def test_recentring_hand_case() -> None:

@@ -7,10 +7,9 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Mapping
 
-import torch
-
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.planning.core import CoreConfig, FlowDriveCore
+from flowdrive_planner.planning.seeding import step_generator
 from flowdrive_planner.world.simulation.interface import (
     SimInput,
     SimPlanner,
@@ -43,7 +42,7 @@ class FlowDriveSimPlanner(SimPlanner):
         self.core.reset()
 
     def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
-        generator = torch.Generator().manual_seed(self.seed * 1_000_003 + planner_input.iteration)
+        generator = step_generator(self.seed, planner_input.iteration)
         plan = self.core.plan(planner_input.scene, generator)
         candidates = None
         if plan.candidates is not None:

@@ -85,7 +85,7 @@ class ScenarioScore:
     events: Tuple[Tuple[str, str, float], ...] = ()
 
 
-def _bearing(states: np.ndarray, points: np.ndarray) -> np.ndarray:
+def _abs_bearing(states: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Angle [rad] between the ego heading and the direction from the rear axle to ``points`` (same leading shape)."""
     delta = points - states[..., :2]
     angle = np.arctan2(delta[..., 1], delta[..., 0]) - states[..., StateIndex.HEADING]
@@ -167,7 +167,7 @@ def _collisions(
             kind = CollisionType.STOPPED_EGO_COLLISION
         elif track_speed[row, frame] <= config.stopped_speed:
             kind = CollisionType.STOPPED_TRACK_COLLISION
-        elif _bearing(result.ego[frame], track_center) > np.deg2rad(config.behind_angle_deg):
+        elif _abs_bearing(result.ego[frame], track_center) > np.deg2rad(config.behind_angle_deg):
             kind = CollisionType.ACTIVE_REAR_COLLISION
         else:
             bumper = LineString([coords[frame, BoxPoint.FRONT_LEFT], coords[frame, BoxPoint.FRONT_RIGHT]])
@@ -209,7 +209,7 @@ def _time_to_collision(
     center = coords[:, BoxPoint.CENTER]
     distance = np.linalg.norm(agents.poses[..., :2] - center[None], axis=-1)  # [Na, F]
     relative = np.linalg.norm(agents.velocities - ego_velocity[None], axis=-1)
-    behind = _bearing(ego[None], agents.poses[..., :2]) > np.deg2rad(config.behind_angle_deg)
+    behind = _abs_bearing(ego[None], agents.poses[..., :2]) > np.deg2rad(config.behind_angle_deg)
     relevant = agents.valid & ~behind & (speed[None] > config.ttc_stopped_speed)
     relevant &= distance < relative * config.ttc_horizon_s + 12.0
     for name, frame in ignored.items():
