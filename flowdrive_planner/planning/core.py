@@ -32,7 +32,7 @@ import torch
 from flowdrive_planner.features import FlowDriveFeatures, build_features
 from flowdrive_planner.features.normalize import StateNormalizer
 from flowdrive_planner.geometry import local_to_global_poses
-from flowdrive_planner.model import import_official_checkpoint, load_checkpoint
+from flowdrive_planner.model.loading import load_network
 from flowdrive_planner.planning.candidates import (
     PLANNER_MODES,
     FlowSampler,
@@ -232,13 +232,11 @@ class FlowDriveCore:
         **components: Any,
     ) -> FlowDriveCore:
         """A core around the network of a checkpoint: ours (``load_checkpoint``) or the official ``.pth``
-        (``import_official_checkpoint``). ``components`` are passed to the constructor."""
-        if checkpoint_format == "flowdrive":
-            net = load_checkpoint(path, map_location=device)
-        elif checkpoint_format == "official":
-            net = import_official_checkpoint(path)
-        else:
+        (``import_official_checkpoint``), through :func:`~flowdrive_planner.model.loading.load_network` (one
+        read-only copy per process). ``components`` are passed to the constructor."""
+        if checkpoint_format not in ("flowdrive", "official"):
             raise ValueError(f"checkpoint_format: expected 'flowdrive' or 'official', got {checkpoint_format!r}")
+        net = load_network(path, checkpoint_format, device)
         return cls(net.to(device), config, device=device, **components)
 
     def reset(self) -> None:

@@ -4,10 +4,10 @@ Without a checkpoint the network shipped in the package is used (:mod:`flowdrive
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import Mapping
 
 from flowdrive_planner.geometry import local_to_global_poses
+from flowdrive_planner.model.loading import load_network
 from flowdrive_planner.planning.core import CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.seeding import step_generator
 from flowdrive_planner.world.simulation.interface import (
@@ -50,20 +50,12 @@ class FlowDriveSimPlanner(SimPlanner):
         return SimTrajectory(planner_input.time_s + plan.times_s, plan.poses, candidates)
 
 
-@lru_cache(maxsize=4)
-def _core(checkpoint: str, checkpoint_format: str, mode: str) -> FlowDriveCore:
-    """One core per process and setting (the network is loaded once)."""
-    return FlowDriveCore.from_checkpoint(checkpoint, CoreConfig(mode=mode), checkpoint_format=checkpoint_format)  # type: ignore[arg-type]
-
-
 def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDriveSimPlanner:
-    """A FlowDrive planner in ``mode`` ("flowdrive" | "flowdrive_star") from ``options["checkpoint"]``."""
-    checkpoint = options.get("checkpoint")
-    if not checkpoint:
-        if options.get("checkpoint_format", "flowdrive") != "flowdrive":
-            raise ValueError(f"planner {mode}: --checkpoint-format {options['checkpoint_format']} needs --checkpoint")
-        from flowdrive_planner.weights import embedded_checkpoint
-
-        checkpoint = str(embedded_checkpoint())
-    core = _core(str(checkpoint), str(options.get("checkpoint_format", "flowdrive")), mode)
-    return FlowDriveSimPlanner(core, int(options.get("seed", 0)), mode)
+    """A FlowDrive planner in ``mode`` ("flowdrive" | "flowdrive_star") around the network of
+    ``options["checkpoint"]`` (default: the shipped model), loaded once per process."""
+    checkpoint = options.get("checkpoint") or None
+    checkpoint_format = str(options.get("checkpoint_format", "flowdrive"))
+    if checkpoint is None and checkpoint_format != "flowdrive":
+        raise ValueError(f"planner {mode}: --checkpoint-format {checkpoint_format} needs --checkpoint")
+    net = load_network(checkpoint, checkpoint_format)
+    return FlowDriveSimPlanner(FlowDriveCore(net, CoreConfig(mode=mode)), int(options.get("seed", 0)), mode)
