@@ -10,8 +10,7 @@ from flowdrive_planner.model.checkpoint import (
     save_checkpoint,
 )
 from flowdrive_planner.model.config import ModelConfig
-from flowdrive_planner.model.context import SceneContext
-from flowdrive_planner.model.net import FlowDriveNet
+from flowdrive_planner.model.net import FlowDriveNet, SceneContext
 
 __all__ = [
     "CheckpointContents",

@@ -1,13 +1,18 @@
 """The ego-trajectory DiT decoder: T + 1 pose tokens (current pose first), adaLN conditioned on the time embedding
 plus the masked mean of the scene tokens, cross-attention to the scene tokens.
 
-Two equivalent forward paths: :meth:`TrajectoryDecoder.forward` uses a :class:`DecoderCache` built once per scene
-by :meth:`TrajectoryDecoder.prepare` (cross-attention keys/values at scene batch ``S``, candidates grouped per
-scene), :meth:`TrajectoryDecoder.forward_uncached` recomputes everything from the tokens at full batch ``B``.
+The scene part is computed once per scene by :meth:`TrajectoryDecoder.prepare` (a :class:`DecoderCache`: the
+cross-attention keys/values of every block and the pooled context, at scene batch ``S``) and reused by
+:meth:`TrajectoryDecoder.forward` at every Euler step. The ``K`` candidates of a scene are consecutive rows and share
+one cross-attention call, with ``K * (T + 1)`` queries against that scene's keys.
+
+Shapes: S scenes, K candidates per scene, B = S * K rows, T future steps, N scene tokens, D = hidden_dim,
+F = time_frequency_dim, nh heads, dh = D / nh.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable, List, Optional, Tuple, cast
 
@@ -15,18 +20,47 @@ import torch
 from torch import nn
 
 from flowdrive_planner.model.config import ModelConfig
-from flowdrive_planner.model.layers import MultiheadAttention, allowed_keys, modulate, timestep_embedding
+from flowdrive_planner.model.layers import MultiheadAttention, allowed_keys
 
-__all__ = ["DecoderCache", "DiTBlock", "FinalLayer", "TimestepEmbedder", "TrajectoryDecoder"]
+__all__ = [
+    "DecoderCache",
+    "DiTBlock",
+    "FinalLayer",
+    "TimestepEmbedder",
+    "TrajectoryDecoder",
+    "masked_mean",
+    "modulate",
+    "timestep_embedding",
+]
 
 KeyValue = Tuple[torch.Tensor, torch.Tensor]
+
+
+def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """adaLN modulation ``x * (1 + scale) + shift`` for ``x [B, T + 1, D]`` and ``shift, scale [B, D]``."""
+    return x * (1 + scale.unsqueeze(1)) + shift.unsqueeze(1)  # [B, T + 1, D]
+
+
+def timestep_embedding(time: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
+    """Sinusoidal embedding ``[B] -> [B, dim]``: cos half first, then sin, frequencies
+    ``exp(-ln(max_period) * i / (dim / 2))``; ``time`` is the scaled flow time (official: integer step index)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32, device=time.device) / half)
+    args = time.to(torch.float32)[:, None] * freqs[None]  # [B, dim / 2]
+    return torch.cat([torch.cos(args), torch.sin(args)], dim=-1)  # [B, dim]
+
+
+def masked_mean(tokens: torch.Tensor, padding: torch.Tensor) -> torch.Tensor:
+    """Mean of ``tokens [S, N, D]`` over the non-padded entries (zero where none) -> ``[S, D]``."""
+    valid = (~padding).unsqueeze(-1)  # [S, N, 1]
+    return (tokens * valid).sum(dim=1) / valid.sum(dim=1).clamp(min=1)  # [S, D]
 
 
 @dataclass(frozen=True, eq=False)
 class DecoderCache:
     """What stays constant across Euler steps of one planning step, at scene batch ``S``.
 
-    ``cross_kv[i]`` = cross-attention (key, value) of block i, each ``[S, H, N, D / H]``; ``allowed`` =
+    ``cross_kv[i]`` = cross-attention (key, value) of block i, each ``[S, nh, N, dh]``; ``allowed`` =
     ``[S, 1, 1, N]`` bool attention mask; ``pooled`` = ``[S, D]`` masked mean of the scene tokens (plus the ego
     kinematics embedding when enabled), added to the time embedding to form the adaLN condition.
     """
@@ -41,12 +75,6 @@ class DecoderCache:
         return DecoderCache(tuple((f(k), f(v)) for k, v in self.cross_kv), f(self.allowed), f(self.pooled))
 
 
-def masked_mean(tokens: torch.Tensor, padding: torch.Tensor) -> torch.Tensor:
-    """Mean of ``tokens [B, N, D]`` over the non-padded entries (zero where none) -> ``[B, D]``."""
-    valid = (~padding).unsqueeze(-1)
-    return (tokens * valid).sum(dim=1) / valid.sum(dim=1).clamp(min=1)
-
-
 class TimestepEmbedder(nn.Module):
     """Scaled flow time ``[B]`` -> sinusoidal features -> Linear, SiLU, Linear -> ``[B, D]``."""
 
@@ -56,7 +84,8 @@ class TimestepEmbedder(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(frequency_dim, hidden_dim), nn.SiLU(), nn.Linear(hidden_dim, hidden_dim))
 
     def forward(self, time: torch.Tensor) -> torch.Tensor:
-        return self.mlp(timestep_embedding(time, self.frequency_dim))
+        frequencies = timestep_embedding(time, self.frequency_dim)  # [B, F]
+        return self.mlp(frequencies)  # [B, D]
 
 
 class DiTBlock(nn.Module):
@@ -76,32 +105,22 @@ class DiTBlock(nn.Module):
         self.norm4 = nn.LayerNorm(d)
         self.mlp2 = nn.Sequential(nn.Linear(d, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, d))
 
-    def _self_part(self, x: torch.Tensor, condition: torch.Tensor) -> torch.Tensor:
-        shift1, scale1, gate1, shift2, scale2, gate2 = self.adaLN_modulation(condition).chunk(6, dim=1)
-        x = x + gate1.unsqueeze(1) * self.attn.self_attention(modulate(self.norm1(x), shift1, scale1))
-        return x + gate2.unsqueeze(1) * self.mlp1(modulate(self.norm2(x), shift2, scale2))
-
-    def _cross_part(self, x: torch.Tensor, attended: torch.Tensor) -> torch.Tensor:
-        x = x + attended if self.residual_cross else attended
-        return x + self.mlp2(self.norm4(x))
-
     def forward(
         self, x: torch.Tensor, condition: torch.Tensor, kv: KeyValue, allowed: torch.Tensor, repeats: int
     ) -> torch.Tensor:
-        """``x [S * R, L, D]``, ``condition [S * R, D]``; ``kv``/``allowed`` at scene batch ``S``; the R
-        candidates of a scene (consecutive rows) share one attention call with R * L queries."""
-        x = self._self_part(x, condition)
+        """``x [B, T + 1, D]``, ``condition [B, D]``; ``kv`` (each ``[S, nh, N, dh]``) and ``allowed
+        [S, 1, 1, N]`` at scene batch ``S``; ``repeats`` = K -> ``[B, T + 1, D]``."""
+        modulation = self.adaLN_modulation(condition)  # [B, 6 * D]
+        shift1, scale1, gate1, shift2, scale2, gate2 = modulation.chunk(6, dim=1)  # 6 x [B, D]
+        self_attended = self.attn.self_attention(modulate(self.norm1(x), shift1, scale1))  # [B, T + 1, D]
+        x = x + gate1.unsqueeze(1) * self_attended  # [B, T + 1, D]
+        x = x + gate2.unsqueeze(1) * self.mlp1(modulate(self.norm2(x), shift2, scale2))  # [B, T + 1, D]
         b, length, d = x.shape
-        q = self.cross_attn.project_query(self.norm3(x).reshape(b // repeats, repeats * length, d))
-        attended = self.cross_attn.attend(q, kv[0], kv[1], allowed).reshape(b, length, d)
-        return self._cross_part(x, attended)
-
-    def forward_uncached(
-        self, x: torch.Tensor, condition: torch.Tensor, tokens: torch.Tensor, allowed: torch.Tensor
-    ) -> torch.Tensor:
-        """Reference path: ``x [B, L, D]`` attends to ``tokens [B, N, D]`` (keys/values recomputed)."""
-        x = self._self_part(x, condition)
-        return self._cross_part(x, self.cross_attn(self.norm3(x), tokens, allowed))
+        queries = self.norm3(x).reshape(b // repeats, repeats * length, d)  # [S, K * (T + 1), D]
+        q = self.cross_attn.project_query(queries)  # [S, nh, K * (T + 1), dh]
+        attended = self.cross_attn.attend(q, kv[0], kv[1], allowed).reshape(b, length, d)  # [B, T + 1, D]
+        x = x + attended if self.residual_cross else attended  # [B, T + 1, D]
+        return x + self.mlp2(self.norm4(x))  # [B, T + 1, D]
 
 
 class FinalLayer(nn.Module):
@@ -125,12 +144,13 @@ class FinalLayer(nn.Module):
         return self.proj[4]  # type: ignore[return-value]
 
     def forward(self, x: torch.Tensor, time_embedding: torch.Tensor) -> torch.Tensor:
-        shift, scale = self.adaLN_modulation(time_embedding).chunk(2, dim=1)
-        return self.proj(modulate(self.norm_final(x), shift, scale))
+        """``x [B, T + 1, D]``, ``time_embedding [B, D]`` -> ``[B, T + 1, 4]``."""
+        shift, scale = self.adaLN_modulation(time_embedding).chunk(2, dim=1)  # 2 x [B, D]
+        return self.proj(modulate(self.norm_final(x), shift, scale))  # [B, T + 1, 4]
 
 
 class TrajectoryDecoder(nn.Module):
-    """The DiT: pose tokens ``[B, T + 1, 4]`` + scaled time ``[B]`` + scene -> velocity ``[B, T + 1, 4]``."""
+    """The DiT: pose tokens ``[B, T + 1, 4]`` + scaled time ``[B]`` + scene cache -> velocity ``[B, T + 1, 4]``."""
 
     # parameters that the official network lacks (registered last, so the official ones keep their positions)
     EXTRA_PREFIXES = ("ego_kinematics_emb.",)
@@ -158,43 +178,21 @@ class TrajectoryDecoder(nn.Module):
     ) -> DecoderCache:
         """The per-scene cache from ``tokens [S, N, D]``, ``padding [S, N]`` and normalized ego
         ``(vx, vy, ax, ay) [S, 4]`` (read only with ``decoder_sees_ego_kinematics``)."""
-        pooled = masked_mean(tokens, padding)
+        pooled = masked_mean(tokens, padding)  # [S, D]
         if self.ego_kinematics_emb is not None:
             if ego_kinematics is None:
                 raise ValueError("TrajectoryDecoder.prepare: decoder_sees_ego_kinematics needs ego_kinematics [S, 4]")
-            pooled = pooled + self.ego_kinematics_emb(ego_kinematics)
-        kv = tuple(block.cross_attn.project_key_value(tokens) for block in self.dit_blocks)
-        return DecoderCache(kv, allowed_keys(padding), pooled)
-
-    def _embed(self, sample: torch.Tensor, time: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-        x = self.preproj(sample) + self.pos_emb[:, : sample.shape[1]]
-        return x, self.t_embedder(time)
+            pooled = pooled + self.ego_kinematics_emb(ego_kinematics)  # [S, D]
+        kv = tuple(block.cross_attn.project_key_value(tokens) for block in self.dit_blocks)  # 2 x [S, nh, N, dh]
+        return DecoderCache(kv, allowed_keys(padding), pooled)  # allowed [S, 1, 1, N]
 
     def forward(self, sample: torch.Tensor, time: torch.Tensor, cache: DecoderCache, repeats: int = 1) -> torch.Tensor:
-        """``sample [S * R, L, 4]``, ``time [S * R]`` (already scaled), ``cache`` at scene batch ``S``."""
-        x, time_embedding = self._embed(sample, time)
-        pooled = cache.pooled if repeats == 1 else cache.pooled.repeat_interleave(repeats, dim=0)
-        condition = time_embedding + pooled
+        """``sample [B, T + 1, 4]``, ``time [B]`` (already scaled), ``cache`` at scene batch ``S``, ``repeats`` = K
+        -> ``[B, T + 1, 4]``."""
+        x = self.preproj(sample) + self.pos_emb[:, : sample.shape[1]]  # [B, T + 1, D]
+        time_embedding = self.t_embedder(time)  # [B, D]
+        pooled = cache.pooled if repeats == 1 else cache.pooled.repeat_interleave(repeats, dim=0)  # [B, D]
+        condition = time_embedding + pooled  # [B, D]
         for block, kv in zip(self.dit_blocks, cache.cross_kv):
-            x = block(x, condition, kv, cache.allowed, repeats)
-        return self.final_layer(x, time_embedding)
-
-    def forward_uncached(
-        self,
-        sample: torch.Tensor,
-        time: torch.Tensor,
-        tokens: torch.Tensor,
-        padding: torch.Tensor,
-        ego_kinematics: Optional[torch.Tensor] = None,
-    ) -> torch.Tensor:
-        """Reference path at full batch: ``tokens [B, N, D]``, ``padding [B, N]`` per row of ``sample``."""
-        x, time_embedding = self._embed(sample, time)
-        condition = time_embedding + masked_mean(tokens, padding)
-        if self.ego_kinematics_emb is not None:
-            if ego_kinematics is None:
-                raise ValueError("TrajectoryDecoder.forward_uncached: decoder_sees_ego_kinematics needs ego_kinematics")
-            condition = condition + self.ego_kinematics_emb(ego_kinematics)
-        allowed = allowed_keys(padding)
-        for block in self.dit_blocks:
-            x = block.forward_uncached(x, condition, tokens, allowed)
-        return self.final_layer(x, time_embedding)
+            x = block(x, condition, kv, cache.allowed, repeats)  # [B, T + 1, D]
+        return self.final_layer(x, time_embedding)  # [B, T + 1, 4]

@@ -1,53 +1,20 @@
-"""Building blocks shared by the encoder and the decoder.
+"""Attention, the one block that both the scene encoder and the DiT decoder use.
 
-Parameter names and registration order follow the official modules (timm ``Mlp`` = fc1, act, drop, fc2, drop;
-``nn.MultiheadAttention`` = in_proj_weight, in_proj_bias, out_proj), so that the positional EMA shadow lists of an
-official checkpoint line up with ``module.parameters()``.
+Parameter names follow ``nn.MultiheadAttention`` (``in_proj_weight``, ``in_proj_bias``, ``out_proj``), so the
+positional EMA shadow lists of an official checkpoint line up with ``module.parameters()``.
+
+Shapes: B batch, L query tokens, N key tokens, D width, nh heads, dh = D / nh.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Optional, Tuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["DropPath", "Mlp", "MultiheadAttention", "allowed_keys", "modulate", "timestep_embedding"]
-
-
-class Mlp(nn.Module):
-    """Two Linear layers with exact GELU and dropout after each: ``[..., in] -> [..., out]``."""
-
-    def __init__(
-        self, in_features: int, hidden_features: int, out_features: Optional[int] = None, dropout: float = 0.0
-    ) -> None:
-        super().__init__()
-        self.fc1 = nn.Linear(in_features, hidden_features)
-        self.act = nn.GELU()
-        self.drop1 = nn.Dropout(dropout)
-        self.fc2 = nn.Linear(hidden_features, out_features or in_features)
-        self.drop2 = nn.Dropout(dropout)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.drop2(self.fc2(self.drop1(self.act(self.fc1(x)))))
-
-
-class DropPath(nn.Module):
-    """Stochastic depth: in training, zero a whole sample's residual branch with probability ``p``, else scale by
-    ``1 / (1 - p)``; identity in eval mode."""
-
-    def __init__(self, p: float) -> None:
-        super().__init__()
-        self.p = float(p)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not self.training or self.p == 0.0:
-            return x
-        keep = 1.0 - self.p
-        shape = (x.shape[0],) + (1,) * (x.dim() - 1)
-        return x * x.new_empty(shape).bernoulli_(keep).div_(keep)
+__all__ = ["MultiheadAttention", "allowed_keys"]
 
 
 def allowed_keys(padding_mask: torch.Tensor) -> torch.Tensor:
@@ -56,11 +23,11 @@ def allowed_keys(padding_mask: torch.Tensor) -> torch.Tensor:
     A row without any valid key would give NaN; such a sample attends to key 0 alone (its token is zero padding,
     exactly what the official network attends to there).
     """
-    valid = ~padding_mask
-    first = torch.zeros_like(valid)
+    valid = ~padding_mask  # [B, N]
+    first = torch.zeros_like(valid)  # [B, N]
     first[:, 0] = True
-    valid = valid | (first & ~valid.any(dim=1, keepdim=True))
-    return valid[:, None, None, :]
+    valid = valid | (first & ~valid.any(dim=1, keepdim=True))  # [B, N]
+    return valid[:, None, None, :]  # [B, 1, 1, N]
 
 
 class MultiheadAttention(nn.Module):
@@ -77,53 +44,41 @@ class MultiheadAttention(nn.Module):
         nn.init.zeros_(self.in_proj_bias)
 
     def _heads(self, x: torch.Tensor, parts: int) -> torch.Tensor:
-        """``[B, T, parts * D] -> [parts, B, H, T, D / H]``."""
-        b, t, _ = x.shape
-        return x.view(b, t, parts, self.heads, self.dim // self.heads).permute(2, 0, 3, 1, 4)
+        """``[B, L, parts * D] -> [parts, B, nh, L, dh]``."""
+        b, length, _ = x.shape
+        return x.view(b, length, parts, self.heads, self.dim // self.heads).permute(2, 0, 3, 1, 4)
 
     def project_query(self, x: torch.Tensor) -> torch.Tensor:
-        """``[B, T, D] -> [B, H, T, D / H]``."""
+        """``[B, L, D] -> [B, nh, L, dh]``."""
         d = self.dim
-        return self._heads(F.linear(x, self.in_proj_weight[:d], self.in_proj_bias[:d]), 1)[0]
+        query = F.linear(x, self.in_proj_weight[:d], self.in_proj_bias[:d])  # [B, L, D]
+        return self._heads(query, 1)[0]  # [B, nh, L, dh]
 
     def project_key_value(self, x: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-        """``[B, N, D] -> (key, value)``, each ``[B, H, N, D / H]`` (contiguous, ready to cache)."""
+        """``[B, N, D] -> (key, value)``, each ``[B, nh, N, dh]`` (contiguous, ready to cache)."""
         d = self.dim
-        kv = self._heads(F.linear(x, self.in_proj_weight[d:], self.in_proj_bias[d:]), 2)
-        return kv[0].contiguous(), kv[1].contiguous()
+        kv = self._heads(F.linear(x, self.in_proj_weight[d:], self.in_proj_bias[d:]), 2)  # [2, B, nh, N, dh]
+        return kv[0].contiguous(), kv[1].contiguous()  # 2 x [B, nh, N, dh]
 
     def attend(
         self, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, allowed: Optional[torch.Tensor] = None
     ) -> torch.Tensor:
-        """Heads ``[B, H, T, d]`` x ``[B, H, N, d]`` -> output ``[B, T, D]`` (after ``out_proj``)."""
-        out = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=allowed, dropout_p=self.dropout if self.training else 0.0
-        )
-        b, _, t, _ = out.shape
-        return self.out_proj(out.transpose(1, 2).reshape(b, t, self.dim))
+        """Heads ``q [B, nh, L, dh]``, ``k, v [B, nh, N, dh]``, mask ``[B, 1, 1, N]`` -> ``[B, L, D]``
+        (after ``out_proj``)."""
+        dropout = self.dropout if self.training else 0.0
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=allowed, dropout_p=dropout)  # [B, nh, L, dh]
+        b, _, length, _ = out.shape
+        return self.out_proj(out.transpose(1, 2).reshape(b, length, self.dim))  # [B, L, D]
 
     def self_attention(self, x: torch.Tensor) -> torch.Tensor:
-        """Unmasked self-attention ``[B, T, D] -> [B, T, D]`` with one fused input projection."""
-        q, k, v = self._heads(F.linear(x, self.in_proj_weight, self.in_proj_bias), 3).unbind(0)
-        return self.attend(q, k, v)
+        """Unmasked self-attention ``[B, L, D] -> [B, L, D]`` with one fused input projection."""
+        qkv = self._heads(F.linear(x, self.in_proj_weight, self.in_proj_bias), 3)  # [3, B, nh, L, dh]
+        q, k, v = qkv.unbind(0)  # 3 x [B, nh, L, dh]
+        return self.attend(q, k, v)  # [B, L, D]
 
     def forward(
         self, query: torch.Tensor, key_value: torch.Tensor, allowed: Optional[torch.Tensor] = None
     ) -> torch.Tensor:
-        """Attention of ``query [B, T, D]`` over ``key_value [B, N, D]`` (keys = values, as everywhere here)."""
-        k, v = self.project_key_value(key_value)
-        return self.attend(self.project_query(query), k, v, allowed)
-
-
-def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-    """adaLN modulation ``x * (1 + scale) + shift`` for ``x [B, T, D]`` and ``shift, scale [B, D]``."""
-    return x * (1 + scale.unsqueeze(1)) + shift.unsqueeze(1)
-
-
-def timestep_embedding(time: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
-    """Sinusoidal embedding ``[B] -> [B, dim]``: cos half first, then sin, frequencies
-    ``exp(-ln(max_period) * i / (dim / 2))``; ``time`` is the scaled flow time (official: integer step index)."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32, device=time.device) / half)
-    args = time.to(torch.float32)[:, None] * freqs[None]
-    return torch.cat([torch.cos(args), torch.sin(args)], dim=-1)
+        """Attention of ``query [B, L, D]`` over ``key_value [B, N, D]`` (keys = values, as everywhere here)."""
+        k, v = self.project_key_value(key_value)  # 2 x [B, nh, N, dh]
+        return self.attend(self.project_query(query), k, v, allowed)  # [B, L, D]

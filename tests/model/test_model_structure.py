@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from flowdrive_planner.model import FlowDriveNet, ModelConfig
-from flowdrive_planner.model.layers import timestep_embedding
+from flowdrive_planner.model.decoder import timestep_embedding
 from tests.model.scenes import random_scene, shared_net
 
 
