@@ -231,9 +231,9 @@ class Trainer:
             augmented.features,
             x_data,
             self.generator,
-            self.config.loop.time_sampling,
+            self.config.loop.time_sampling,  # type: ignore[arg-type]
             self.net.config.time_scale,
-        )  # type: ignore[arg-type]
+        )
         return terms.loss
 
     def train_step(self) -> Dict[str, float]:
