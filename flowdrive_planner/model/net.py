@@ -158,7 +158,7 @@ class FlowDriveNet(nn.Module):
         normalized = self.normalizer.normalize(features)
         tokens, padding = self.encoder(normalized)  # [S, N, D], [S, N]
         ego = normalized.ego_current_state  # [S, 10]
-        cache = self.decoder.prepare(tokens, padding, ego[:, _KINEMATICS])
+        cache = self.decoder.prepare(tokens, padding, ego[:, _KINEMATICS])  # keys/values, pooled [S, D]
         return SceneContext(tokens, padding, ego[:, :4], features.ego_current_state, cache)
 
     def velocity(self, x_t: torch.Tensor, t: Union[torch.Tensor, float], context: SceneContext) -> torch.Tensor:
