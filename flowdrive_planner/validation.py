@@ -1,14 +1,40 @@
-"""Array checks shared by the boundary dataclasses: every message names the field, the expected and the received."""
+"""Checks shared by the dataclasses: every message names the field, the expected and the received.
+
+Arrays (the scene and feature boundaries): :func:`check_array`, :func:`check_finite`, :func:`check_enum`.
+Scalars and sequences (the settings dataclasses' ``__post_init__``): :func:`check_bool`, :func:`check_int`,
+:func:`check_number` (with :func:`check_positive`, :func:`check_non_negative`, :func:`check_probability`),
+:func:`check_one_of`, :func:`check_numbers`; :func:`check_fields` applies one of them to several fields.
+Types of mappings (YAML nodes) are checked earlier, by :func:`flowdrive_planner.config_mapping.from_mapping`.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from enum import IntEnum
-from typing import Any, Dict, Mapping, Optional, Sequence, Type
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple, Type, TypeVar
 
 import numpy as np
 
-__all__ = ["check_array", "check_enum", "check_finite", "known_fields", "set_field"]
+__all__ = [
+    "check_array",
+    "check_bool",
+    "check_enum",
+    "check_fields",
+    "check_finite",
+    "check_int",
+    "check_non_negative",
+    "check_number",
+    "check_numbers",
+    "check_one_of",
+    "check_positive",
+    "check_probability",
+    "known_fields",
+    "set_field",
+]
+
+V = TypeVar("V")
 
 
 def _describe(shape: Sequence[Optional[int]]) -> str:
@@ -64,8 +90,154 @@ def set_field(obj: object, name: str, value: object) -> None:
     object.__setattr__(obj, name, value)
 
 
+# --- scalars and sequences ------------------------------------------------------------------------------------------
+def _bounds(above: Optional[float], at_least: Optional[float], at_most: Optional[float], below: Optional[float]) -> str:
+    """`` > 0``, `` in [0, 1)`` ... (empty without bounds)."""
+    low, low_open = (above, True) if above is not None else (at_least, False)
+    high, high_open = (below, True) if below is not None else (at_most, False)
+    if low is not None and high is not None:
+        return f" in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    if low is not None:
+        return f" {'>' if low_open else '>='} {low:g}"
+    if high is not None:
+        return f" {'<' if high_open else '<='} {high:g}"
+    return ""
+
+
+def _within(
+    value: Any, above: Optional[float], at_least: Optional[float], at_most: Optional[float], below: Optional[float]
+) -> bool:
+    return (
+        (above is None or value > above)
+        and (at_least is None or value >= at_least)
+        and (at_most is None or value <= at_most)
+        and (below is None or value < below)
+    )
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def check_bool(name: str, value: V) -> V:
+    """``value`` if it is a ``bool`` (not 0 / 1), else ``ValueError`` naming ``name``."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name}: expected a bool, got {value!r}")
+    return value
+
+
+def check_int(name: str, value: V, minimum: Optional[int] = None, maximum: Optional[int] = None) -> V:
+    """``value`` if it is an integer (not a bool) in ``[minimum, maximum]`` (either bound optional)."""
+    if not (_is_int(value) and _within(value, None, minimum, maximum, None)):
+        what = (
+            "a positive int" if minimum == 1 and maximum is None else "an int" + _bounds(None, minimum, maximum, None)
+        )
+        raise ValueError(f"{name}: expected {what}, got {value!r}")
+    return value
+
+
+def check_number(
+    name: str,
+    value: V,
+    *,
+    above: Optional[float] = None,
+    at_least: Optional[float] = None,
+    at_most: Optional[float] = None,
+    below: Optional[float] = None,
+    what: str = "a finite number",
+) -> V:
+    """``value`` if it is a finite real number (not a bool) within the given bounds (``above`` / ``below``
+    exclusive, ``at_least`` / ``at_most`` inclusive); ``what`` words the expectation in the message."""
+    if not (_is_number(value) and _within(value, above, at_least, at_most, below)):
+        raise ValueError(f"{name}: expected {what}{_bounds(above, at_least, at_most, below)}, got {value!r}")
+    return value
+
+
+def check_positive(name: str, value: V) -> V:
+    """``value`` if it is a finite number > 0."""
+    return check_number(name, value, above=0.0)
+
+
+def check_non_negative(name: str, value: V) -> V:
+    """``value`` if it is a finite number >= 0."""
+    return check_number(name, value, at_least=0.0)
+
+
+def check_probability(name: str, value: V, include_one: bool = True) -> V:
+    """``value`` if it lies in ``[0, 1]`` (``[0, 1)`` with ``include_one=False``)."""
+    if include_one:
+        return check_number(name, value, at_least=0.0, at_most=1.0, what="a probability")
+    return check_number(name, value, at_least=0.0, below=1.0, what="a probability")
+
+
+def check_one_of(name: str, value: V, allowed: Sequence[Any]) -> V:
+    """``value`` if it is one of ``allowed`` (a bool never counts as 0 / 1)."""
+    if not any(type(value) is type(option) and value == option for option in allowed):
+        raise ValueError(f"{name}: expected one of {list(allowed)}, got {value!r}")
+    return value
+
+
+def check_numbers(
+    name: str,
+    values: Any,
+    *,
+    length: Optional[int] = None,
+    min_length: int = 0,
+    labels: Sequence[str] = (),
+    integer: bool = False,
+    increasing: bool = False,
+    non_decreasing: bool = False,
+    above: Optional[float] = None,
+    at_least: Optional[float] = None,
+    at_most: Optional[float] = None,
+    below: Optional[float] = None,
+) -> Tuple[Any, ...]:
+    """``values`` (a list or tuple of finite numbers, or of ints with ``integer``) as a tuple (floats unless
+    ``integer``), after checking the count (``length``, or ``len(labels)`` with the labels in the message;
+    at least ``min_length``), the bounds of every value and the order (strictly ``increasing`` or
+    ``non_decreasing``)."""
+    kind = "ints" if integer else "finite numbers"
+    if isinstance(values, (str, bytes)) or not isinstance(values, (list, tuple)):
+        raise ValueError(f"{name}: expected a sequence of {kind}, got {values!r}")
+    if labels:
+        length = len(labels)
+    if length is not None and len(values) != length:
+        named = f" ({', '.join(labels)})" if labels else ""
+        raise ValueError(f"{name}: expected {length} values{named}, got {len(values)}")
+    if len(values) < min_length:
+        raise ValueError(f"{name}: expected at least {min_length} value{'s' * (min_length > 1)}, got {len(values)}")
+    valid = _is_int if integer else _is_number
+    pairs = list(zip(values, values[1:]))
+    good = (
+        all(valid(v) and _within(v, above, at_least, at_most, below) for v in values)
+        and not (increasing and any(b <= a for a, b in pairs))
+        and not (non_decreasing and any(b < a for a, b in pairs))
+    )
+    if not good:
+        order = "increasing " if increasing else "non-decreasing " if non_decreasing else ""
+        raise ValueError(
+            f"{name}: expected {order}{kind}{_bounds(above, at_least, at_most, below)}, got {list(values)}"
+        )
+    return tuple(int(v) for v in values) if integer else tuple(float(v) for v in values)
+
+
+def check_fields(config: object, check: Callable[..., Any], names: Sequence[str], **options: Any) -> None:
+    """``check(f"{Type}.{name}", value, **options)`` for each field ``name`` of the dataclass ``config``; the
+    returned value is stored back (a frozen dataclass too), so a sequence check leaves a tuple."""
+    owner = type(config).__name__
+    for name in names:
+        set_field(config, name, check(f"{owner}.{name}", getattr(config, name), **options))
+
+
 def known_fields(config_type: type, values: Mapping[str, Any]) -> Dict[str, Any]:
     """``values`` as a dict, after checking that every key names a field of the dataclass ``config_type``.
+
+    Prefer :func:`flowdrive_planner.config_mapping.from_mapping`, which also checks the types and recurses into
+    nested settings; this remains for ``nuplan/flow_objective.py`` until that file moves to it.
 
     Raises:
         ValueError: naming the unknown keys and the accepted ones.
