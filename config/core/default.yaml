@@ -16,7 +16,6 @@ sampling:
     lateral_offsets_m: [0.0, 6.5, -6.5, 12.5, -12.5]     # [m] end-of-horizon lateral offsets (+ = left)
     longitudinal_factors: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # [-] stretch factors; K = 5 x 6 = 30 candidates
     injection_times: [0.5]            # [-] flow times after which the offsets are injected
-    direction: ego_heading            # ego_heading (official) | lane
     speed_attenuation: true           # scale offsets by 1 - gain * min(speed / attenuation_speed, 1)
     attenuation_gain: 0.3             # [-]
     attenuation_speed_mps: 10.0       # [m/s]

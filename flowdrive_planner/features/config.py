@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from flowdrive_planner.config_mapping import check_types
+from flowdrive_planner.validation import check_fields, check_int, check_non_negative, check_positive
+
 __all__ = ["FeatureConfig"]
 
 
@@ -42,26 +45,9 @@ class FeatureConfig:
     official_is_route: bool = False
 
     def __post_init__(self) -> None:
-        minimum = {
-            "num_agents": 1,
-            "history_frames": 1,
-            "num_static": 0,
-            "max_ped_bike": 0,
-            "num_lanes": 1,
-            "lane_points": 2,
-            "num_route_lanes": 0,
-        }
-        for name, lowest in minimum.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
-                raise ValueError(f"FeatureConfig.{name}: expected an integer >= {lowest}, got {value!r}")
-        positive = ("map_radius", "max_yaw_rate", "max_steering_angle")
-        for name in (*positive, "min_speed_for_yaw_rate"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"FeatureConfig.{name}: expected a finite number, got {value!r}")
-            if value < 0 or (name in positive and value == 0):
-                bound = "> 0" if name in positive else ">= 0"
-                raise ValueError(f"FeatureConfig.{name}: expected a value {bound}, got {value!r}")
-        if not isinstance(self.official_is_route, bool):
-            raise ValueError(f"FeatureConfig.official_is_route: expected a bool, got {self.official_is_route!r}")
+        check_types(self)
+        check_fields(self, check_int, ("num_agents", "history_frames", "num_lanes"), minimum=1)
+        check_fields(self, check_int, ("num_static", "max_ped_bike", "num_route_lanes"), minimum=0)
+        check_int("FeatureConfig.lane_points", self.lane_points, minimum=2)
+        check_fields(self, check_positive, ("map_radius", "max_yaw_rate", "max_steering_angle"))
+        check_non_negative("FeatureConfig.min_speed_for_yaw_rate", self.min_speed_for_yaw_rate)

@@ -12,11 +12,11 @@ moved, in the (x, y) channels only, by::
 
 ``tau_h`` is the unit longitudinal direction and ``n_h`` its left normal (``tau`` rotated by +90 degrees):
 
-- ``"ego_heading"`` (default, official): ``tau`` = the ego heading (cos, sin) of the normalized current pose, in the
-  ego frame always (1, 0), so ``n`` = ego +y (left) for every point;
-- ``"lane"``: ``tau_h`` per point, given by the caller as tensors ``[B, H, 2]`` (per scene), ``[B * K, H, 2]``
-  (per candidate) or as a function ``x_t [N, H, D] -> [N, H, 2]`` evaluated at the injection; they are
-  normalized to unit length here (a zero tangent gives no displacement at that point).
+- ``"ego_heading"`` (default, official, the only one the planning core uses): ``tau`` = the ego heading (cos, sin)
+  of the normalized current pose, in the ego frame always (1, 0), so ``n`` = ego +y (left) for every point;
+- ``"lane"``, when the caller passes ``lane_tangents``: ``tau_h`` per point, as tensors ``[B, H, 2]`` (per scene),
+  ``[B * K, H, 2]`` (per candidate) or as a function ``x_t [N, H, D] -> [N, H, 2]`` evaluated at the injection;
+  they are normalized to unit length here (a zero tangent gives no displacement at that point).
 
 Offsets equal to 0 and factors equal to 1 give ``delta = 0`` exactly, so such guidance leaves the sample unchanged
 bit for bit. The official model's speed factors are six 1.0s: five lateral offsets, each with six noises.
@@ -24,11 +24,13 @@ bit for bit. The official model's speed factors are six 1.0s: five lateral offse
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import Callable, Literal, Optional, Sequence, Tuple, Union
+from typing import Callable, Literal, Optional, Tuple, Union
 
 import torch
+
+from flowdrive_planner.config_mapping import check_types
+from flowdrive_planner.validation import check_fields, check_numbers, check_positive, check_probability
 
 __all__ = ["GuidanceConfig", "GuidanceDirection", "LaneTangents", "ModeratedGuidance", "horizon_weights"]
 
@@ -39,18 +41,6 @@ _VX, _VY = 4, 5  # raw ego_current_state channels (m/s)
 _COS, _SIN = 2, 3  # ego pose channels
 
 
-def _as_floats(name: str, values: Sequence[float], allow_empty: bool = False) -> Tuple[float, ...]:
-    try:
-        result = tuple(float(value) for value in values)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"GuidanceConfig.{name}: expected a sequence of numbers, got {values!r}") from error
-    if not result and not allow_empty:
-        raise ValueError(f"GuidanceConfig.{name}: expected at least one value, got none")
-    if not all(math.isfinite(value) for value in result):
-        raise ValueError(f"GuidanceConfig.{name}: expected finite values, got {list(result)}")
-    return result
-
-
 @dataclass(frozen=True)
 class GuidanceConfig:
     """The candidate set and injection rule of moderated guidance (units in the field comments).
@@ -59,7 +49,6 @@ class GuidanceConfig:
         lateral_offsets_m: lateral offsets ``d`` [m], positive = left; ``M`` values.
         longitudinal_factors: stretch factors ``f`` [-] (1 = none); ``F`` values. ``K = F * M``.
         injection_times: flow times in (0, 1] after whose Euler update the offsets are injected.
-        direction: ``"ego_heading"`` or ``"lane"`` (see the module docstring).
         speed_attenuation: scale lateral offsets by ``1 - gain * clamp(speed / v_ref, 0, 1)`` (official: on).
         attenuation_gain: ``gain`` [-], in [0, 1].
         attenuation_speed_mps: ``v_ref`` [m/s], > 0.
@@ -69,30 +58,17 @@ class GuidanceConfig:
     lateral_offsets_m: Tuple[float, ...] = (0.0, 6.5, -6.5, 12.5, -12.5)
     longitudinal_factors: Tuple[float, ...] = (1.0,) * 6
     injection_times: Tuple[float, ...] = (0.5,)
-    direction: GuidanceDirection = "ego_heading"
     speed_attenuation: bool = True
     attenuation_gain: float = 0.3
     attenuation_speed_mps: float = 10.0
     position_scale_m: float = 20.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lateral_offsets_m", _as_floats("lateral_offsets_m", self.lateral_offsets_m))
-        factors = _as_floats("longitudinal_factors", self.longitudinal_factors)
-        object.__setattr__(self, "longitudinal_factors", factors)
-        times = _as_floats("injection_times", self.injection_times, allow_empty=True)
-        object.__setattr__(self, "injection_times", times)
-        if any(not 0.0 < t <= 1.0 for t in times) or any(not b > a for a, b in zip(times, times[1:])):
-            raise ValueError(f"GuidanceConfig.injection_times: expected increasing values in (0, 1], got {list(times)}")
-        if self.direction not in ("ego_heading", "lane"):
-            raise ValueError(f"GuidanceConfig.direction: expected 'ego_heading' or 'lane', got {self.direction!r}")
-        if not 0.0 <= self.attenuation_gain <= 1.0:
-            raise ValueError(
-                f"GuidanceConfig.attenuation_gain: expected a value in [0, 1], got {self.attenuation_gain}"
-            )
-        if not self.attenuation_speed_mps > 0.0:
-            raise ValueError(f"GuidanceConfig.attenuation_speed_mps: expected > 0, got {self.attenuation_speed_mps}")
-        if not self.position_scale_m > 0.0:
-            raise ValueError(f"GuidanceConfig.position_scale_m: expected > 0, got {self.position_scale_m}")
+        check_types(self)
+        check_fields(self, check_numbers, ("lateral_offsets_m", "longitudinal_factors"), min_length=1)
+        check_fields(self, check_numbers, ("injection_times",), increasing=True, above=0.0, at_most=1.0)
+        check_probability("GuidanceConfig.attenuation_gain", self.attenuation_gain)
+        check_fields(self, check_positive, ("attenuation_speed_mps", "position_scale_m"))
 
     @property
     def num_lateral(self) -> int:
@@ -192,7 +168,8 @@ class ModeratedGuidance:
             config: the candidate set.
             ego_state: RAW ``ego_current_state [B, 10]`` (vx, vy in m/s at channels 4, 5).
             ego_pose: normalized current pose ``[B, 4]`` (x, y, cos, sin).
-            lane_tangents: for ``"lane"``: ``[B, H, 2]``, ``[B * K, H, 2]`` or a function ``x_t -> [N, H, 2]``.
+            lane_tangents: ``[B, H, 2]``, ``[B * K, H, 2]`` or a function ``x_t -> [N, H, 2]``: guide along these
+                (direction ``"lane"``); None (default): along the ego heading (``"ego_heading"``).
         """
         if ego_pose.dim() != 2 or ego_pose.shape[-1] != 4 or ego_pose.shape[0] != ego_state.shape[0]:
             raise ValueError(f"ego_pose: expected shape [{ego_state.shape[0]}, 4], got {list(ego_pose.shape)}")
@@ -209,7 +186,8 @@ class ModeratedGuidance:
         per_scene = isinstance(tangents, torch.Tensor) and tangents.dim() == 3 and tangents.shape[0] == batch
         if per_scene and k > 1:
             tangents = tangents.repeat_interleave(k, dim=0)  # type: ignore[union-attr]
-        return cls(per_row_lateral, stretch, heading, config.injection_times, config.direction, tangents)
+        direction: GuidanceDirection = "ego_heading" if lane_tangents is None else "lane"
+        return cls(per_row_lateral, stretch, heading, config.injection_times, direction, tangents)
 
     @property
     def num_rows(self) -> int:

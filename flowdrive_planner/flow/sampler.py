@@ -172,7 +172,8 @@ def sample_candidates(
         schedule: ``"uniform"``, ``"official"`` or an :class:`EulerSchedule`.
         noise: optional initial noise, ``[B, K, T, D]`` (independent) or ``[B, F, T, D]`` (branching, one per
             group).
-        lane_tangents: per-point directions for ``direction="lane"`` (see :mod:`flowdrive_planner.flow.guidance`).
+        lane_tangents: per-point guidance directions (``"lane"``; default None: the ego heading), see
+            :mod:`flowdrive_planner.flow.guidance`.
         horizon: ``T`` when noise is drawn here.
         action_dim: ``D`` when noise is drawn here.
         time_scale: training grid size, for the ``"official"`` schedule.

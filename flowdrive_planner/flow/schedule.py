@@ -23,6 +23,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal, Sequence, Tuple, Union
 
+from flowdrive_planner.validation import check_int
+
 __all__ = ["EulerSchedule", "ScheduleName", "injection_steps", "make_schedule"]
 
 ScheduleName = Literal["uniform", "official"]
@@ -98,8 +100,7 @@ class EulerSchedule:
 
 
 def _check_steps(num_steps: int) -> None:
-    if isinstance(num_steps, bool) or not isinstance(num_steps, int) or num_steps < 1:
-        raise ValueError(f"num_steps: expected a positive integer, got {num_steps!r}")
+    check_int("num_steps", num_steps, minimum=1)
 
 
 def make_schedule(

@@ -7,10 +7,30 @@ at ``first_token_always_valid`` (which only matters for scenes without a first n
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Dict, Mapping
 
+from flowdrive_planner.config_mapping import check_types, from_mapping, to_mapping
+from flowdrive_planner.validation import check_fields, check_int, check_positive, check_probability
+
 __all__ = ["ModelConfig"]
+
+_SIZES = (  # the integer fields: every one a size >= 1
+    "hidden_dim",
+    "num_heads",
+    "encoder_depth",
+    "decoder_depth",
+    "mixer_token_dim",
+    "mixer_channel_dim",
+    "time_frequency_dim",
+    "horizon",
+    "action_dim",
+    "num_agents",
+    "history",
+    "num_static",
+    "num_lanes",
+    "lane_points",
+)
 
 
 @dataclass(frozen=True)
@@ -49,42 +69,10 @@ class ModelConfig:
     first_token_always_valid: bool = False
 
     def __post_init__(self) -> None:
-        positive_ints = (
-            "hidden_dim",
-            "num_heads",
-            "encoder_depth",
-            "decoder_depth",
-            "mixer_token_dim",
-            "mixer_channel_dim",
-            "time_frequency_dim",
-            "horizon",
-            "action_dim",
-            "num_agents",
-            "history",
-            "num_static",
-            "num_lanes",
-            "lane_points",
-        )
-        for name in positive_ints:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise ValueError(f"ModelConfig.{name}: expected a positive int, got {value!r}")
-        for name in (
-            "decoder_sees_ego_kinematics",
-            "adaln_zero_init",
-            "cross_attention_residual",
-            "first_token_always_valid",
-        ):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"ModelConfig.{name}: expected a bool, got {getattr(self, name)!r}")
-        for name in ("mlp_ratio", "time_scale"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ValueError(f"ModelConfig.{name}: expected a positive number, got {value!r}")
-        for name in ("dropout", "drop_path"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
-                raise ValueError(f"ModelConfig.{name}: expected a probability in [0, 1), got {value!r}")
+        check_types(self)
+        check_fields(self, check_int, _SIZES, minimum=1)
+        check_fields(self, check_positive, ("mlp_ratio", "time_scale"))
+        check_fields(self, check_probability, ("dropout", "drop_path"), include_one=False)
         if self.hidden_dim % self.num_heads:
             raise ValueError(
                 f"ModelConfig.hidden_dim: expected a multiple of num_heads={self.num_heads}, got {self.hidden_dim}"
@@ -112,13 +100,9 @@ class ModelConfig:
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain ``{field: value}`` mapping (for checkpoints and YAML)."""
-        return asdict(self)
+        return to_mapping(self)
 
     @classmethod
     def from_dict(cls, mapping: Mapping[str, Any]) -> ModelConfig:
         """Inverse of :meth:`to_dict`; absent fields take their defaults, unknown fields are an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(mapping) - known)
-        if unknown:
-            raise ValueError(f"ModelConfig.from_dict: unknown fields {unknown}; expected a subset of {sorted(known)}")
-        return cls(**dict(mapping))
+        return from_mapping(cls, mapping)

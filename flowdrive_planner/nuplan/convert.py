@@ -27,6 +27,7 @@ from nuplan.common.maps.maps_datatypes import TrafficLightStatusData, TrafficLig
 from nuplan.planning.scenario_builder.abstract_scenario import AbstractScenario
 from nuplan.planning.simulation.planner.abstract_planner import PlannerInitialization, PlannerInput
 
+from flowdrive_planner.config_mapping import check_types, from_mapping
 from flowdrive_planner.nuplan.maps import MapConverter
 from flowdrive_planner.nuplan.route import RouteCorrectionConfig, RouteCorrector
 from flowdrive_planner.scene import (
@@ -40,7 +41,7 @@ from flowdrive_planner.scene import (
     TrafficLightStatus,
     VehicleParameters,
 )
-from flowdrive_planner.validation import known_fields
+from flowdrive_planner.validation import check_fields, check_int, check_positive
 
 __all__ = [
     "ConversionConfig",
@@ -82,22 +83,14 @@ class ConversionConfig:
     route: RouteCorrectionConfig = dataclasses.field(default_factory=RouteCorrectionConfig)
 
     def __post_init__(self) -> None:
-        for name in ("map_radius_m", "past_time_horizon_s", "off_route_radius_m"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ValueError(f"ConversionConfig.{name}: expected a number > 0, got {value!r}")
-        frames = self.history_frames
-        if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
-            raise ValueError(f"ConversionConfig.history_frames: expected an integer >= 2, got {frames!r}")
-        if isinstance(self.route, Mapping):
-            object.__setattr__(self, "route", RouteCorrectionConfig(**dict(self.route)))
-        if not isinstance(self.route, RouteCorrectionConfig):
-            raise ValueError(f"ConversionConfig.route: expected a RouteCorrectionConfig, got {type(self.route)}")
+        check_types(self)
+        check_fields(self, check_positive, ("map_radius_m", "past_time_horizon_s", "off_route_radius_m"))
+        check_int("ConversionConfig.history_frames", self.history_frames, minimum=2)
 
     @classmethod
     def from_dict(cls, values: Optional[Mapping[str, Any]]) -> ConversionConfig:
         """Build from a plain mapping (None: defaults); unknown keys fail with their names."""
-        return cls(**known_fields(cls, values or {}))
+        return from_mapping(cls, values or {})
 
 
 # ------------------------------------------------------------------------------------------------------------------

@@ -33,7 +33,9 @@ from nuplan.common.maps.abstract_map import AbstractMap
 from nuplan.common.maps.maps_datatypes import SemanticMapLayer
 from shapely.geometry import Point
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.geometry import wrap_angle
+from flowdrive_planner.validation import check_fields, check_int, check_positive
 
 __all__ = ["RouteCorrectionConfig", "RouteCorrector", "bfs_path"]
 
@@ -55,14 +57,10 @@ class RouteCorrectionConfig:
     loop_overlap_m2: float = 1.0  # [m^2] connector overlap that marks a loop
 
     def __post_init__(self) -> None:
-        for name in ("search_radius_m", "max_heading_error_rad", "max_displacement_m", "loop_overlap_m2"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ValueError(f"RouteCorrectionConfig.{name}: expected a number > 0, got {value!r}")
-        for name in ("backward_depth", "forward_depth", "gap_depth"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"RouteCorrectionConfig.{name}: expected an integer >= 1, got {value!r}")
+        check_types(self)
+        check_fields(self, check_positive, ("search_radius_m", "max_heading_error_rad", "max_displacement_m"))
+        check_positive("RouteCorrectionConfig.loop_overlap_m2", self.loop_overlap_m2)
+        check_fields(self, check_int, ("backward_depth", "forward_depth", "gap_depth"), minimum=1)
 
 
 def bfs_path(start: str, targets: Set[str], neighbours: Any, max_depth: int) -> Optional[List[str]]:

@@ -6,20 +6,21 @@
 
 from __future__ import annotations
 
-import dataclasses
+import typing
 from dataclasses import dataclass, field
-from typing import Any, Dict, Literal, Mapping, Optional, Tuple, cast
+from typing import Any, Dict, Literal, Optional, Tuple
 
 import torch
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.features.normalize import StateNormalizer
 from flowdrive_planner.flow import CandidateMode, GuidanceConfig, ScheduleName, sample_candidates
-from flowdrive_planner.validation import known_fields
+from flowdrive_planner.validation import check_int
 
 __all__ = ["PLANNER_MODES", "FlowSampler", "PlannerMode", "SamplingConfig", "decode_candidates"]
 
 PlannerMode = Literal["flowdrive", "flowdrive_star"]
-PLANNER_MODES: Tuple[str, ...] = ("flowdrive", "flowdrive_star")
+PLANNER_MODES: Tuple[str, ...] = typing.get_args(PlannerMode)
 
 
 @dataclass(frozen=True)
@@ -27,39 +28,13 @@ class SamplingConfig:
     """Euler sampling settings (one YAML node)."""
 
     num_steps: int = 8  # Euler steps (velocity calls)
-    schedule: str = "uniform"  # "uniform" | "official" (the schedule the released weights were sampled with)
-    candidate_mode: str = "independent"  # "independent" | "branching" (FlowDrive* only; one noise per group)
-    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)  # FlowDrive* candidate set
+    schedule: ScheduleName = "uniform"  # "uniform" | "official" (the schedule the released weights were sampled with)
+    candidate_mode: CandidateMode = "independent"  # "independent" | "branching" (FlowDrive* only; one noise per group)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)  # FlowDrive* candidate set (ego-heading guidance)
 
     def __post_init__(self) -> None:
-        if isinstance(self.num_steps, bool) or not isinstance(self.num_steps, int) or self.num_steps < 1:
-            raise ValueError(f"SamplingConfig.num_steps: expected an int >= 1, got {self.num_steps!r}")
-        if self.schedule not in ("uniform", "official"):
-            raise ValueError(f"SamplingConfig.schedule: expected 'uniform' or 'official', got {self.schedule!r}")
-        if self.candidate_mode not in ("independent", "branching"):
-            raise ValueError(
-                f"SamplingConfig.candidate_mode: expected 'independent' or 'branching', got {self.candidate_mode!r}"
-            )
-        if isinstance(self.guidance, Mapping):
-            object.__setattr__(self, "guidance", GuidanceConfig(**dict(self.guidance)))
-        if not isinstance(self.guidance, GuidanceConfig):
-            raise ValueError(f"SamplingConfig.guidance: expected a GuidanceConfig, got {type(self.guidance).__name__}")
-        if self.guidance.direction != "ego_heading":
-            raise ValueError(
-                "SamplingConfig.guidance.direction: the planning core supports 'ego_heading' only, "
-                f"got {self.guidance.direction!r}"
-            )
-
-    @classmethod
-    def from_dict(cls, values: Mapping[str, Any]) -> SamplingConfig:
-        """Build from a plain mapping (a YAML node, ``guidance`` as a nested mapping); unknown keys fail."""
-        return cls(**known_fields(cls, values))
-
-    def to_dict(self) -> Dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` turns back into this config."""
-        values = dataclasses.asdict(self)
-        values["guidance"] = {key: list(v) if isinstance(v, tuple) else v for key, v in values["guidance"].items()}
-        return values
+        check_types(self)
+        check_int("SamplingConfig.num_steps", self.num_steps, minimum=1)
 
 
 class FlowSampler:
@@ -84,12 +59,14 @@ class FlowSampler:
     def __call__(self, net: Any, context: Any, generator: Optional[torch.Generator] = None) -> torch.Tensor:
         """``[B, K, T, 4]`` normalized candidates (x, y, cos, sin) for the ``B`` scenes of ``context``."""
         config = self.config
-        schedule = cast(ScheduleName, config.schedule)
         shape = _trajectory_shape(net)
         if self.mode == "flowdrive":
-            return sample_candidates(net, context, 1, generator, "independent", config.num_steps, schedule, **shape)
-        mode = cast(CandidateMode, config.candidate_mode)
-        return sample_candidates(net, context, config.guidance, generator, mode, config.num_steps, schedule, **shape)
+            return sample_candidates(
+                net, context, 1, generator, "independent", config.num_steps, config.schedule, **shape
+            )
+        return sample_candidates(
+            net, context, config.guidance, generator, config.candidate_mode, config.num_steps, config.schedule, **shape
+        )
 
 
 def _trajectory_shape(net: Any) -> Dict[str, Any]:

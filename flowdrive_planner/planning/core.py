@@ -20,26 +20,20 @@ valid :class:`Scene`.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, FrozenSet, Literal, Mapping, Optional, Protocol, Union, cast
+from typing import Any, Callable, Dict, FrozenSet, Literal, Mapping, Optional, Protocol, Union
 
 import numpy as np
 import torch
 
+from flowdrive_planner.config_mapping import check_types, from_mapping
 from flowdrive_planner.features import FlowDriveFeatures, build_features
 from flowdrive_planner.features.normalize import StateNormalizer
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model import import_official_checkpoint, load_checkpoint
-from flowdrive_planner.planning.candidates import (
-    PLANNER_MODES,
-    FlowSampler,
-    PlannerMode,
-    SamplingConfig,
-    decode_candidates,
-)
+from flowdrive_planner.planning.candidates import FlowSampler, PlannerMode, SamplingConfig, decode_candidates
 from flowdrive_planner.planning.fallback import FallbackConfig, brake_along_path
 from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_limit_at_ego
 from flowdrive_planner.planning.plan import Plan
@@ -47,7 +41,7 @@ from flowdrive_planner.planning.postprocess import PostprocessConfig, Postproces
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.scene import Lane, Scene
 from flowdrive_planner.scoring import ForecastConfig, RouteCenterline, ScorerConfig, TrackerConfig, route_centerline
-from flowdrive_planner.validation import known_fields
+from flowdrive_planner.validation import check_fields, check_int, check_positive
 
 __all__ = ["CoreConfig", "FlowDriveCore", "FlowNetwork"]
 
@@ -72,22 +66,13 @@ class FlowNetwork(Protocol):
         ...
 
 
-def _nested(config_type: Any, value: Any) -> Any:
-    """``value`` as ``config_type`` (a mapping is converted; lists become tuples)."""
-    if not isinstance(value, Mapping):
-        return value
-    if hasattr(config_type, "from_dict"):
-        return config_type.from_dict(value)
-    return config_type(**{key: tuple(v) if isinstance(v, list) else v for key, v in value.items()})
-
-
 @dataclass(frozen=True)
 class CoreConfig:
     """Planner-step settings, one YAML node with the components' nodes nested (units in the comments)."""
 
-    mode: str = "flowdrive_star"  # "flowdrive" (1 sample, no guidance) | "flowdrive_star" (K guided candidates)
+    mode: PlannerMode = "flowdrive_star"  # "flowdrive" (1 sample, no guidance) | "flowdrive_star" (K guided candidates)
     horizon_steps: int = 40  # T poses after the current one (the network's horizon)
-    dt_s: float = 0.1  # [s] between poses
+    dt_s: float = 0.1  # [s] between poses (postprocess.dt_s and forecast.dt must equal it; the YAML interpolates)
     default_speed_limit_mps: float = 15.0  # [m/s] post-processing limit where the lane under ego has none
     score_single_candidate: bool = False  # FlowDrive mode: also score its sample (enables the emergency brake)
     require_map: bool = True  # no lane within map_check_radius_m of ego: brake plan
@@ -101,28 +86,9 @@ class CoreConfig:
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
 
     def __post_init__(self) -> None:
-        if self.mode not in PLANNER_MODES:
-            raise ValueError(f"CoreConfig.mode: expected one of {PLANNER_MODES}, got {self.mode!r}")
-        steps = self.horizon_steps
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 3:
-            raise ValueError(f"CoreConfig.horizon_steps: expected an int >= 3, got {steps!r}")
-        for name in ("dt_s", "default_speed_limit_mps", "map_check_radius_m"):
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"CoreConfig.{name}: expected a finite value > 0, got {value!r}")
-        types = {
-            "sampling": SamplingConfig,
-            "postprocess": PostprocessConfig,
-            "scorer": ScorerConfig,
-            "forecast": ForecastConfig,
-            "tracker": TrackerConfig,
-            "fallback": FallbackConfig,
-        }
-        for name, config_type in types.items():
-            value = _nested(config_type, getattr(self, name))
-            if not isinstance(value, config_type):
-                raise ValueError(f"CoreConfig.{name}: expected a {config_type.__name__}, got {type(value).__name__}")
-            object.__setattr__(self, name, value)
+        check_types(self)
+        check_int("CoreConfig.horizon_steps", self.horizon_steps, minimum=3)
+        check_fields(self, check_positive, ("dt_s", "default_speed_limit_mps", "map_check_radius_m"))
         if abs(self.postprocess.dt_s - self.dt_s) > 1e-12 or abs(self.forecast.dt - self.dt_s) > 1e-12:
             raise ValueError(
                 f"CoreConfig.dt_s: expected postprocess.dt_s and forecast.dt equal to {self.dt_s}, got "
@@ -132,7 +98,7 @@ class CoreConfig:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> CoreConfig:
         """Build from a plain mapping (a YAML node; nested mappings for the components); unknown keys fail."""
-        return cls(**known_fields(cls, values))
+        return from_mapping(cls, values)
 
 
 class _PlanningError(Exception):
@@ -209,8 +175,7 @@ class FlowDriveCore:
         if isinstance(net, torch.nn.Module):
             net.eval()
         self.feature_builder = feature_builder
-        mode = cast(PlannerMode, self.config.mode)
-        self.sampler: Sampler = sampler if sampler is not None else FlowSampler(mode, self.config.sampling)
+        self.sampler: Sampler = sampler if sampler is not None else FlowSampler(self.config.mode, self.config.sampling)
         self.postprocessor: PostprocessFn = (
             postprocessor if postprocessor is not None else Postprocessor(self.config.postprocess)
         )

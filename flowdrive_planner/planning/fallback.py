@@ -15,12 +15,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, Mapping, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.geometry import wrap_angle
-from flowdrive_planner.validation import known_fields
+from flowdrive_planner.validation import check_fields, check_positive
 
 __all__ = ["FallbackConfig", "brake_along_path", "braking_distance", "project_on_path"]
 
@@ -36,19 +37,8 @@ class FallbackConfig:
     heading_blend_m: float = 5.0  # [m] arc length over which the heading blends into the path tangent
 
     def __post_init__(self) -> None:
-        for item in dataclasses.fields(self):
-            value = float(getattr(self, item.name))
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"FallbackConfig.{item.name}: expected a finite value > 0, got {value!r}")
-
-    @classmethod
-    def from_dict(cls, values: Mapping[str, Any]) -> FallbackConfig:
-        """Build from a plain mapping (a YAML node); unknown keys are an error."""
-        return cls(**known_fields(cls, values))
-
-    def to_dict(self) -> Dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` turns back into this config."""
-        return dataclasses.asdict(self)
+        check_types(self)
+        check_fields(self, check_positive, [item.name for item in dataclasses.fields(self)])
 
 
 def braking_distance(speed_mps: float, deceleration_mps2: float, times_s: np.ndarray) -> np.ndarray:

@@ -32,7 +32,8 @@ from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 import torch
 
-from flowdrive_planner.validation import known_fields
+from flowdrive_planner.config_mapping import check_types, from_mapping, to_mapping
+from flowdrive_planner.validation import check_fields, check_int, check_non_negative, check_number, check_positive
 
 __all__ = [
     "PostprocessConfig",
@@ -63,35 +64,24 @@ class PostprocessConfig:
     min_segment_m: float = 1e-6  # [m] shorter segments have no direction of their own (the pose heading is used)
 
     def __post_init__(self) -> None:
-        passes = self.smoothing_passes
-        if isinstance(passes, bool) or not isinstance(passes, int) or passes < 0:
-            raise ValueError(f"PostprocessConfig.smoothing_passes: expected an int >= 0, got {passes!r}")
-        checks = (
-            ("max_acceleration_mps2", self.max_acceleration_mps2 >= 0, ">= 0"),
-            ("min_acceleration_mps2", self.min_acceleration_mps2 <= 0, "<= 0"),
-            ("heading_min_speed_mps", self.heading_min_speed_mps >= 0, ">= 0"),
-            ("dt_s", self.dt_s > 0, "> 0"),
-            ("min_segment_m", self.min_segment_m > 0, "> 0"),
-        )
-        for name, ok, expected in checks:
-            value = getattr(self, name)
-            if not (math.isfinite(float(value)) and ok):
-                raise ValueError(f"PostprocessConfig.{name}: expected a finite value {expected}, got {value!r}")
-        vector = self.first_step_max_velocity_change_mps2
-        if vector is not None and not (math.isfinite(float(vector)) and vector > 0):
-            raise ValueError(
-                f"PostprocessConfig.first_step_max_velocity_change_mps2: expected a finite value > 0 or None, "
-                f"got {vector!r}"
+        check_types(self)
+        check_int("PostprocessConfig.smoothing_passes", self.smoothing_passes, minimum=0)
+        check_fields(self, check_non_negative, ("max_acceleration_mps2", "heading_min_speed_mps"))
+        check_number("PostprocessConfig.min_acceleration_mps2", self.min_acceleration_mps2, at_most=0.0)
+        check_fields(self, check_positive, ("dt_s", "min_segment_m"))
+        if self.first_step_max_velocity_change_mps2 is not None:
+            check_positive(
+                "PostprocessConfig.first_step_max_velocity_change_mps2", self.first_step_max_velocity_change_mps2
             )
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> PostprocessConfig:
         """Build from a plain mapping (a YAML node); unknown keys are an error."""
-        return cls(**known_fields(cls, values))
+        return from_mapping(cls, values)
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain mapping that :meth:`from_dict` turns back into this config."""
-        return dataclasses.asdict(self)
+        return to_mapping(self)
 
 
 def _check_poses(name: str, poses: torch.Tensor, min_steps: int = 1) -> None:

@@ -18,6 +18,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from flowdrive_planner.boxes import box_corners
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.geometry import wrap_angle
 from flowdrive_planner.scene import AgentType, Scene, StaticObjectType, TrafficLightStatus
 from flowdrive_planner.scoring.centerline import route_centerline, route_lanes
@@ -25,6 +26,7 @@ from flowdrive_planner.scoring.collisions import box_polygons
 from flowdrive_planner.scoring.context import DrivableArea, ObstacleForecast, RedLights, ScoringContext
 from flowdrive_planner.scoring.states import ego_box_coords
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS, StateIndex
+from flowdrive_planner.validation import check_fields, check_int, check_non_negative, check_positive
 
 __all__ = ["ForecastConfig", "build_scoring_context", "ego_state_array", "forecast_obstacles"]
 
@@ -46,10 +48,11 @@ class ForecastConfig:
     centerline_fallback_m: float = 100.0  # [m] straight centreline ahead of ego when there is no route
 
     def __post_init__(self) -> None:
-        if self.num_steps < 1 or self.hold_steps < 1:
-            raise ValueError(
-                f"ForecastConfig: expected num_steps >= 1 and hold_steps >= 1, got {self.num_steps}, {self.hold_steps}"
-            )
+        check_types(self)
+        check_fields(self, check_int, ("num_steps", "hold_steps"), minimum=1)
+        check_fields(self, check_int, ("max_vehicles", "max_pedestrians", "max_bicycles", "max_static"), minimum=0)
+        check_fields(self, check_positive, ("map_radius_m", "dt", "centerline_fallback_m"))
+        check_fields(self, check_non_negative, ("velocity_direction_min_speed_mps", "stopped_speed_mps"))
 
 
 def ego_state_array(scene: Scene) -> np.ndarray:

@@ -15,12 +15,13 @@ it stay ranked). EP is normalised by the best candidate of the same call, so sco
 
 from __future__ import annotations
 
-import dataclasses
+import typing
 from dataclasses import dataclass, field
-from typing import Any, Dict, Mapping, Tuple
+from typing import Any, Dict, Literal, Mapping, Tuple
 
 import numpy as np
 
+from flowdrive_planner.config_mapping import check_types, from_mapping, to_mapping
 from flowdrive_planner.scoring import metrics
 from flowdrive_planner.scoring.collisions import (
     CollisionResult,
@@ -33,18 +34,19 @@ from flowdrive_planner.scoring.context import ScoringContext
 from flowdrive_planner.scoring.metrics import EgoArea
 from flowdrive_planner.scoring.states import ego_box_coords, speeds
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS
-from flowdrive_planner.validation import check_array, known_fields
+from flowdrive_planner.validation import check_array, check_fields, check_non_negative, check_numbers
 
-__all__ = ["SCORER_MODES", "MetricBreakdown", "ScoreResult", "ScorerConfig", "score_candidates"]
+__all__ = ["SCORER_MODES", "MetricBreakdown", "ScoreResult", "ScorerConfig", "ScorerMode", "score_candidates"]
 
-SCORER_MODES: Tuple[str, ...] = ("pdm_compat", "default")
+ScorerMode = Literal["pdm_compat", "default"]
+SCORER_MODES: Tuple[str, ...] = typing.get_args(ScorerMode)
 
 
 @dataclass(frozen=True)
 class ScorerConfig:
     """Scorer settings (one YAML node; units in the comments)."""
 
-    mode: str = "default"  # "pdm_compat" | "default"
+    mode: ScorerMode = "default"  # "pdm_compat" | "default"
     progress_weight: float = 5.0
     ttc_weight: float = 5.0
     comfort_weight: float = 2.0
@@ -63,11 +65,8 @@ class ScorerConfig:
     comfort: ComfortBounds = field(default_factory=ComfortBounds)
 
     def __post_init__(self) -> None:
-        if self.mode not in SCORER_MODES:
-            raise ValueError(f"ScorerConfig.mode: expected one of {SCORER_MODES}, got {self.mode!r}")
-        for name, value in self.weights().items():
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"ScorerConfig.{name}_weight: expected a finite weight >= 0, got {value}")
+        check_types(self)
+        check_fields(self, check_non_negative, [f"{name}_weight" for name in self.weights()])
         if sum(self.weights().values()) <= 0:
             raise ValueError("ScorerConfig: expected the weighted-metric weights to sum to > 0, got 0")
         if not self.direction_compliance_m <= self.direction_violation_m:
@@ -75,12 +74,10 @@ class ScorerConfig:
                 "ScorerConfig.direction_compliance_m: expected <= direction_violation_m, got "
                 f"{self.direction_compliance_m} > {self.direction_violation_m}"
             )
-        offsets = tuple(int(offset) for offset in self.ttc_offsets_steps)
-        if not offsets or min(offsets) < 0 or list(offsets) != sorted(offsets):
-            raise ValueError(f"ScorerConfig.ttc_offsets_steps: expected ascending steps >= 0, got {offsets}")
-        object.__setattr__(self, "ttc_offsets_steps", offsets)
-        if isinstance(self.comfort, Mapping):
-            object.__setattr__(self, "comfort", ComfortBounds(**self.comfort))
+        offsets = self.ttc_offsets_steps
+        check_numbers(
+            "ScorerConfig.ttc_offsets_steps", offsets, min_length=1, integer=True, non_decreasing=True, at_least=0
+        )
 
     def weights(self) -> Dict[str, float]:
         """The weights of the weighted metrics the mode uses, by metric name."""
@@ -92,16 +89,11 @@ class ScorerConfig:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> ScorerConfig:
         """Build from a plain mapping (e.g. an OmegaConf node converted to a container); unknown keys fail."""
-        values = known_fields(cls, values)
-        if "ttc_offsets_steps" in values:
-            values["ttc_offsets_steps"] = tuple(values["ttc_offsets_steps"])
-        return cls(**values)
+        return from_mapping(cls, values)
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain mapping (YAML-ready) that :meth:`from_dict` turns back into this config."""
-        values = dataclasses.asdict(self)
-        values["ttc_offsets_steps"] = list(self.ttc_offsets_steps)
-        return values
+        return to_mapping(self)
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,16 +10,20 @@ All K candidates advance together; the only Python loop is over the T steps (and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Literal, Optional, Tuple
 
 import numpy as np
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.scene import VehicleParameters
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS, StateIndex
-from flowdrive_planner.validation import check_array
+from flowdrive_planner.validation import check_array, check_fields, check_int, check_positive
 
 __all__ = ["ReferenceProfiles", "TrackerConfig", "candidate_reference_poses", "fit_reference_profiles", "simulate"]
+
+
+VelocityRegularizer = Literal["pdm", "devkit"]
 
 
 @dataclass(frozen=True)
@@ -39,12 +43,12 @@ class TrackerConfig:
     max_steering_angle: float = np.pi / 3.0  # [rad]
     accel_time_constant: float = 0.2  # [s] first-order lag of the acceleration command
     steering_angle_time_constant: float = 0.05  # [s] first-order lag of the steering command
-    velocity_regularizer: str = "pdm"  # "pdm" (tuplan_garage's batch tracker) | "devkit" (true jerk penalty)
+    velocity_regularizer: VelocityRegularizer = "pdm"  # "pdm" (tuplan_garage's batch tracker) | "devkit" (true jerk)
 
     def __post_init__(self) -> None:
-        if self.tracking_horizon < 2:
-            raise ValueError(f"TrackerConfig.tracking_horizon: expected >= 2 steps, got {self.tracking_horizon}")
-        for name in (
+        check_types(self)
+        check_int("TrackerConfig.tracking_horizon", self.tracking_horizon, minimum=2)
+        positive = (
             "jerk_penalty",
             "curvature_rate_penalty",
             "initial_curvature_penalty",
@@ -52,16 +56,8 @@ class TrackerConfig:
             "stopping_velocity",
             "accel_time_constant",
             "steering_angle_time_constant",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"TrackerConfig.{name}: expected > 0, got {getattr(self, name)}")
-        if self.velocity_regularizer not in ("pdm", "devkit"):
-            raise ValueError(
-                f"TrackerConfig.velocity_regularizer: expected 'pdm' or 'devkit', got {self.velocity_regularizer!r}"
-            )
-        object.__setattr__(self, "q_lateral", tuple(float(value) for value in self.q_lateral))
-        if len(self.q_lateral) != 3:
-            raise ValueError(f"TrackerConfig.q_lateral: expected 3 weights, got {len(self.q_lateral)}")
+        )
+        check_fields(self, check_positive, positive)
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,9 +18,9 @@ import logging
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, cast
 
-from flowdrive_planner.training.balancing import BALANCE_STRATEGIES
+from flowdrive_planner.training.balancing import BALANCE_STRATEGIES, BalanceStrategy
 from flowdrive_planner.training.config import TrainingConfig
 
 __all__ = [
@@ -77,7 +77,7 @@ class AblationPlan:
 
     def strategy_config(self, strategy: str) -> TrainingConfig:
         """The shared configuration with ``data.balance = strategy`` and the strategy's output folder."""
-        data = replace(self.config.data, balance=strategy)
+        data = replace(self.config.data, balance=cast(BalanceStrategy, strategy))
         loop = replace(self.config.loop, output_dir=str(self.run_dir(strategy)))
         return replace(self.config, data=data, loop=loop)
 

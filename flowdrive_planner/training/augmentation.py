@@ -34,10 +34,12 @@ from typing import Literal, Optional, Tuple
 
 import torch
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.features.layout import EgoChannel, FlowDriveFeatures
 from flowdrive_planner.scene import VehicleParameters
 from flowdrive_planner.training.quintic import evaluate_quintic, quintic_coefficients
 from flowdrive_planner.training.recenter import recenter, recenter_future, wrap_angle
+from flowdrive_planner.validation import check_fields, check_int, check_numbers, check_positive, check_probability
 
 __all__ = [
     "STATE_NAMES",
@@ -74,29 +76,15 @@ class AugmentationConfig:
     signed_acceleration: bool = True  # False: official |(ax, ay)| as the start acceleration
 
     def __post_init__(self) -> None:
-        for name in ("low", "high"):
-            if len(getattr(self, name)) != len(STATE_NAMES):
-                raise ValueError(
-                    f"AugmentationConfig.{name}: expected {len(STATE_NAMES)} values {STATE_NAMES}, "
-                    f"got {len(getattr(self, name))}"
-                )
+        check_types(self)
+        check_fields(self, check_numbers, ("low", "high"), labels=STATE_NAMES)
         bad = [n for n, lo, hi in zip(STATE_NAMES, self.low, self.high) if lo > hi]
         if bad:
             raise ValueError(f"AugmentationConfig: expected low <= high, violated for {bad}")
-        if not 0.0 <= self.probability <= 1.0:
-            raise ValueError(f"AugmentationConfig.probability: expected a value in [0, 1], got {self.probability}")
-        if self.noise not in ("uniform", "truncated_gaussian"):
-            raise ValueError(
-                f"AugmentationConfig.noise: expected 'uniform' or 'truncated_gaussian', got {self.noise!r}"
-            )
-        if self.refit_steps < 2 or self.heading_target_step < 0:
-            raise ValueError(
-                f"AugmentationConfig: expected refit_steps >= 2 and heading_target_step >= 0, got "
-                f"{self.refit_steps} and {self.heading_target_step}"
-            )
-        for name in ("dt_s", "wheel_base_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"AugmentationConfig.{name}: expected > 0, got {getattr(self, name)}")
+        check_probability("AugmentationConfig.probability", self.probability)
+        check_int("AugmentationConfig.refit_steps", self.refit_steps, minimum=2)
+        check_int("AugmentationConfig.heading_target_step", self.heading_target_step, minimum=0)
+        check_fields(self, check_positive, ("dt_s", "wheel_base_m"))
 
 
 @dataclass(frozen=True, eq=False)

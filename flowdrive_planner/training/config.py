@@ -7,26 +7,30 @@
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Type, TypeVar, Union
+from typing import Any, Dict, Literal, Mapping, Optional, Sequence, Tuple, Union
 
+from flowdrive_planner.config_mapping import check_types, from_mapping, to_mapping
+from flowdrive_planner.flow.path import TimeSampling
 from flowdrive_planner.model.config import ModelConfig
+from flowdrive_planner.model.ema import EMASchedule
 from flowdrive_planner.training.augmentation import AugmentationConfig
-from flowdrive_planner.training.balancing import BALANCE_STRATEGIES
+from flowdrive_planner.training.balancing import BalanceStrategy
+from flowdrive_planner.validation import check_fields, check_int, check_non_negative, check_numbers, check_positive
 
 __all__ = ["DataConfig", "LoopConfig", "OptimConfig", "TrainingConfig", "load_training_config"]
 
 PathLike = Union[str, "os.PathLike[str]"]
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)
 class DataConfig:
     """Where the samples come from and how they are balanced."""
 
-    path: str = ""  # export folder / index.json, official .npz folder, or a JSON list of .npz names
-    balance: str = "cluster"  # none | scenario | cluster
+    # export folder / index.json, official .npz folder, or a JSON list of .npz names; "" or null (`data.path=`): none
+    path: Optional[str] = ""
+    balance: BalanceStrategy = "cluster"  # none | scenario | cluster
     clusters_path: Optional[str] = None  # cluster model (.npz/.json); None: fit on the data, saved in the run folder
     num_clusters: int = 20  # K
     cluster_seed: int = 42  # k-means seed
@@ -34,13 +38,9 @@ class DataConfig:
     max_open_shards: int = 4  # memory-mapped shards kept open per process
 
     def __post_init__(self) -> None:
-        if self.balance not in BALANCE_STRATEGIES:
-            raise ValueError(f"DataConfig.balance: expected one of {BALANCE_STRATEGIES}, got {self.balance!r}")
-        for name in ("num_clusters", "max_open_shards"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"DataConfig.{name}: expected >= 1, got {getattr(self, name)}")
-        if self.num_workers < 0:
-            raise ValueError(f"DataConfig.num_workers: expected >= 0, got {self.num_workers}")
+        check_types(self)
+        check_fields(self, check_int, ("num_clusters", "max_open_shards"), minimum=1)
+        check_int("DataConfig.num_workers", self.num_workers, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -55,20 +55,14 @@ class OptimConfig:
     min_lr_ratio: float = 0.0  # final lr / peak lr
     grad_clip_norm: float = 5.0  # global L2 norm; 0 disables clipping
     ema_max_decay: float = 0.9999
-    ema_schedule: str = "warmup"  # warmup: min((1 + u) / (10 + u), max) (official) | constant
+    ema_schedule: EMASchedule = "warmup"  # warmup: min((1 + u) / (10 + u), max) (official) | constant
 
     def __post_init__(self) -> None:
-        if not self.lr > 0 or self.weight_decay < 0 or self.eps <= 0 or self.grad_clip_norm < 0:
-            raise ValueError(
-                f"OptimConfig: expected lr > 0, weight_decay >= 0, eps > 0, grad_clip_norm >= 0, got "
-                f"{self.lr}, {self.weight_decay}, {self.eps}, {self.grad_clip_norm}"
-            )
-        if len(self.betas) != 2 or not all(0.0 <= b < 1.0 for b in self.betas):
-            raise ValueError(f"OptimConfig.betas: expected two values in [0, 1), got {self.betas}")
-        if self.warmup_steps < 0:
-            raise ValueError(f"OptimConfig.warmup_steps: expected >= 0, got {self.warmup_steps}")
-        if self.ema_schedule not in ("warmup", "constant"):
-            raise ValueError(f"OptimConfig.ema_schedule: expected 'warmup' or 'constant', got {self.ema_schedule!r}")
+        check_types(self)
+        check_fields(self, check_positive, ("lr", "eps"))
+        check_fields(self, check_non_negative, ("weight_decay", "grad_clip_norm"))
+        check_numbers("OptimConfig.betas", self.betas, at_least=0.0, below=1.0)
+        check_int("OptimConfig.warmup_steps", self.warmup_steps, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -80,25 +74,21 @@ class LoopConfig:
     batch_size: int = 350  # samples per process and micro-batch
     grad_accum_steps: int = 1  # micro-batches per optimizer step
     seed: int = 33  # model init and sampler (shared); noise, augmentation and dropout streams add the rank
-    time_sampling: str = "grid"  # grid (official, t = k / 2000) | uniform
+    time_sampling: TimeSampling = "grid"  # grid (official, t = k / 2000) | uniform
     checkpoint_every: int = 1000  # [optimizer steps]
     keep_last: int = 3  # checkpoints kept
     log_every: int = 50  # [optimizer steps] between log lines (the CSV gets every step)
     resume: bool = True  # continue from the newest checkpoint in output_dir/checkpoints
     progress: bool = True  # tqdm bar on rank 0
     num_threads: Optional[int] = None  # torch intra-op threads per process (None: torch's default)
-    device: str = "auto"  # auto (cuda:LOCAL_RANK if available, else cpu) | cpu | cuda
+    device: Literal["auto", "cpu", "cuda"] = "auto"  # auto (cuda:LOCAL_RANK if available, else cpu) | cpu | cuda
 
     def __post_init__(self) -> None:
-        for name in ("max_steps", "batch_size", "grad_accum_steps", "checkpoint_every", "keep_last", "log_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"LoopConfig.{name}: expected >= 1, got {getattr(self, name)}")
-        if self.time_sampling not in ("grid", "uniform"):
-            raise ValueError(f"LoopConfig.time_sampling: expected 'grid' or 'uniform', got {self.time_sampling!r}")
-        if self.num_threads is not None and self.num_threads < 1:
-            raise ValueError(f"LoopConfig.num_threads: expected >= 1 or null, got {self.num_threads}")
-        if self.device not in ("auto", "cpu", "cuda"):
-            raise ValueError(f"LoopConfig.device: expected auto, cpu or cuda, got {self.device!r}")
+        check_types(self)
+        counts = ("max_steps", "batch_size", "grad_accum_steps", "checkpoint_every", "keep_last", "log_every")
+        check_fields(self, check_int, counts, minimum=1)
+        if self.num_threads is not None:
+            check_int("LoopConfig.num_threads", self.num_threads, minimum=1)
 
 
 @dataclass(frozen=True)
@@ -113,40 +103,12 @@ class TrainingConfig:
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain nested mapping (tuples as lists; for YAML and checkpoints)."""
-        return _plain(asdict(self))
+        return to_mapping(self)
 
     @classmethod
     def from_dict(cls, mapping: Mapping[str, Any]) -> TrainingConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
-        return _build(cls, mapping, "TrainingConfig")
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _build(cls: Type[T], mapping: Mapping[str, Any], where: str) -> T:
-    if not isinstance(mapping, Mapping):
-        raise ValueError(f"{where}: expected a mapping, got {type(mapping).__name__}")
-    known = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(mapping) - set(known))
-    if unknown:
-        raise ValueError(f"{where}: unknown keys {unknown}; expected a subset of {sorted(known)}")
-    values: Dict[str, Any] = {}
-    defaults = cls()
-    for name, value in mapping.items():
-        default = getattr(defaults, name)
-        if is_dataclass(default):
-            values[name] = _build(type(default), value or {}, f"{where}.{name}")
-        elif isinstance(default, tuple) and isinstance(value, (list, tuple)):
-            values[name] = tuple(value)
-        else:
-            values[name] = value
-    return cls(**values)
+        return from_mapping(cls, mapping)
 
 
 def load_training_config(path: Optional[PathLike] = None, overrides: Sequence[str] = ()) -> TrainingConfig:

@@ -144,7 +144,7 @@ class Trainer:
         self.schedule = WarmupCosineSchedule(
             self.optimizer, min(optim.warmup_steps, loop.max_steps), loop.max_steps, optim.min_lr_ratio
         )
-        self.ema = EMA(self.net, max_decay=optim.ema_max_decay, schedule=optim.ema_schedule)  # type: ignore[arg-type]
+        self.ema = EMA(self.net, max_decay=optim.ema_max_decay, schedule=optim.ema_schedule)
         self._seed_streams(loop.seed)
         self.step = 0
         self.epoch = 0
@@ -233,7 +233,7 @@ class Trainer:
             self.generator,
             self.config.loop.time_sampling,
             self.net.config.time_scale,
-        )  # type: ignore[arg-type]
+        )
         return terms.loss
 
     def train_step(self) -> Dict[str, float]:

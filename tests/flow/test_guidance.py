@@ -113,9 +113,7 @@ def test_longitudinal_stretch_moves_point_k_by_length_times_f_minus_1_times_k_ov
 
 
 def test_lane_direction_uses_per_point_tangents_tensor_or_function() -> None:
-    config = GuidanceConfig(
-        lateral_offsets_m=(4.0,), longitudinal_factors=(1.0,), direction="lane", speed_attenuation=False
-    )
+    config = GuidanceConfig(lateral_offsets_m=(4.0,), longitudinal_factors=(1.0,), speed_attenuation=False)
     ego_state, ego_pose = _ego(2)
     angles = torch.linspace(0.0, math.pi / 2, 40)
     tangents = torch.stack((angles.cos(), angles.sin()), dim=-1)[None].repeat(2, 1, 1) * 3.0  # not unit length
@@ -123,6 +121,7 @@ def test_lane_direction_uses_per_point_tangents_tensor_or_function() -> None:
     beta = torch.arange(1, 41) / 40
     for given in (tangents, lambda x_t: tangents):
         guidance = ModeratedGuidance.for_candidates(config, ego_state, ego_pose, lane_tangents=given)
+        assert guidance.direction == "lane"  # given tangents select the lane direction
         delta = guidance.displacement(torch.zeros(2, 40, 4))
         for b in range(2):
             torch.testing.assert_close(delta[b, :, :2], beta[:, None] * 0.2 * expected_normal)
@@ -167,16 +166,15 @@ def test_bad_configs_raise() -> None:
         GuidanceConfig(injection_times=(0.0,))
     with pytest.raises(ValueError, match="injection_times"):
         GuidanceConfig(injection_times=(0.6, 0.5))
-    with pytest.raises(ValueError, match="direction"):
-        GuidanceConfig(direction="normal")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="attenuation_gain"):
         GuidanceConfig(attenuation_gain=1.5)
     with pytest.raises(ValueError, match="longitudinal_factors"):
         GuidanceConfig(longitudinal_factors=(float("nan"),))
     ego_state, ego_pose = _ego(1)
-    with pytest.raises(ValueError, match="lane_tangents"):
-        ModeratedGuidance.for_candidates(GuidanceConfig(direction="lane"), ego_state, ego_pose)
     guidance = ModeratedGuidance.for_candidates(GuidanceConfig(), ego_state, ego_pose)
+    assert guidance.direction == "ego_heading"  # the default without tangents (the only one the planner uses)
+    with pytest.raises(ValueError, match="lane_tangents"):
+        ModeratedGuidance(guidance.lateral, guidance.stretch, guidance.heading, (0.5,), direction="lane")
     with pytest.raises(ValueError, match=r"x_t: expected shape \[30, H, D>=2\]"):
         guidance.displacement(torch.zeros(29, 40, 4))
     with pytest.raises(ValueError, match="ego_pose"):

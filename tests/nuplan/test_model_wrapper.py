@@ -228,7 +228,7 @@ def test_bad_settings_name_the_field() -> None:
 
     with pytest.raises(ValueError, match="future_trajectory_sampling"):
         FlowDriveModel(network=SMALL, future_trajectory_sampling=TrajectorySampling(num_poses=16, time_horizon=8.0))
-    with pytest.raises(ValueError, match="unknown fields"):
+    with pytest.raises(ValueError, match=r"ModelConfig: unknown keys \['hidden_size'\]"):
         FlowDriveModel(network={"hidden_size": 3})
     with pytest.raises(ValueError, match="time_sampling"):
         FlowMatchingObjective({}, time_sampling="cosine")

@@ -45,7 +45,7 @@ def test_files_list_every_field_and_overrides_apply() -> None:
 def test_bad_configs_raise_clear_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"TrainingConfig.loop: unknown keys \['max_stepz'\]"):
         load_training_config(None, ["loop.max_stepz=3"])
-    with pytest.raises(ValueError, match=r"DataConfig\.balance: expected one of"):
+    with pytest.raises(ValueError, match=r"TrainingConfig\.data\.balance: expected one of \['none', 'scenario'"):
         load_training_config(None, ["data.balance=cluster_based"])
     with pytest.raises(ValueError, match="expected key=value"):
         load_training_config(None, ["loop.max_steps"])

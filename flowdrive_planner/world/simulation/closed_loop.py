@@ -14,9 +14,11 @@ from typing import List, Tuple
 
 import numpy as np
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.scene import AgentTracks, EgoState, Scene
 from flowdrive_planner.scoring.tracker import TrackerConfig, simulate
 from flowdrive_planner.state_index import StateIndex
+from flowdrive_planner.validation import check_int
 from flowdrive_planner.world.simulation.agents import LogReplayAgents, make_agents
 from flowdrive_planner.world.simulation.interface import (
     SimInput,
@@ -48,13 +50,9 @@ class SimulationConfig:
     record_plans: bool = False
 
     def __post_init__(self) -> None:
-        if not 1 <= self.steps <= SCENARIO_STEPS:
-            raise ValueError(f"SimulationConfig.steps: expected 1 <= steps <= {SCENARIO_STEPS}, got {self.steps}")
-        if self.reference_poses < self.tracker.tracking_horizon + 2:
-            raise ValueError(
-                f"SimulationConfig.reference_poses: expected >= {self.tracker.tracking_horizon + 2}, "
-                f"got {self.reference_poses}"
-            )
+        check_types(self)
+        check_int("SimulationConfig.steps", self.steps, minimum=1, maximum=SCENARIO_STEPS)
+        check_int("SimulationConfig.reference_poses", self.reference_poses, minimum=self.tracker.tracking_horizon + 2)
 
 
 @dataclass(frozen=True, eq=False)

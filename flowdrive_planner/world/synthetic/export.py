@@ -20,11 +20,13 @@ from typing import Dict, Iterator, List, Mapping, Tuple
 import numpy as np
 from tqdm import tqdm
 
+from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.features.build import build_features
 from flowdrive_planner.features.config import FeatureConfig
 from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.geometry import global_to_local_poses
 from flowdrive_planner.state_index import StateIndex
+from flowdrive_planner.validation import check_fields, check_int, check_positive
 from flowdrive_planner.world.synthetic.scenario import Scenario
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
@@ -70,15 +72,13 @@ class ExportConfig:
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
-        if self.num_scenarios < 1 or self.scenarios_per_shard < 1 or self.workers < 1:
+        check_types(self)
+        check_fields(self, check_int, ("num_scenarios", "scenarios_per_shard", "workers"), minimum=1)
+        check_positive("ExportConfig.instant_stride_s", self.instant_stride_s)
+        if not 0.0 <= self.first_instant_s <= self.last_instant_s <= 11.0:
             raise ValueError(
-                f"ExportConfig: expected num_scenarios, scenarios_per_shard and workers >= 1, got "
-                f"{self.num_scenarios}, {self.scenarios_per_shard}, {self.workers}"
-            )
-        if not 0.0 <= self.first_instant_s <= self.last_instant_s <= 11.0 or self.instant_stride_s <= 0:
-            raise ValueError(
-                "ExportConfig: expected 0 <= first_instant_s <= last_instant_s <= 11 s and instant_stride_s > 0, got "
-                f"{self.first_instant_s}, {self.last_instant_s}, {self.instant_stride_s}"
+                "ExportConfig: expected 0 <= first_instant_s <= last_instant_s <= 11 s, got "
+                f"{self.first_instant_s} and {self.last_instant_s}"
             )
 
 
