@@ -53,8 +53,8 @@ def _leaves(node: Any, prefix: str = "") -> Dict[str, Any]:
     return {prefix[:-1]: [*node] if isinstance(node, (list, tuple)) else node}
 
 
-def _yaml(file: ConfigFile) -> Any:
-    node = OmegaConf.to_container(OmegaConf.load(file.path))
+def _yaml(file: ConfigFile, resolve: bool = False) -> Any:
+    node = OmegaConf.to_container(OmegaConf.load(file.path), resolve=resolve)
     return {} if node is None else node
 
 
@@ -114,7 +114,7 @@ def test_the_classification_rules() -> None:
 
 @pytest.mark.parametrize("file", _of_kind(CORE), ids=_ids(_of_kind(CORE)))
 def test_core_configs_load_with_every_value(file: ConfigFile) -> None:
-    node = _yaml(file)
+    node = _yaml(file, resolve=True)  # postprocess.dt_s and forecast.dt interpolate the top-level dt_s
     config = CoreConfig.from_dict(node)
     assert config.mode in PLANNER_MODES
     loaded = _leaves(dataclasses.asdict(config))

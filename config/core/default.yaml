@@ -1,8 +1,10 @@
 # FlowDriveCore: one planning step (flowdrive_planner.planning.CoreConfig). Defaults = FlowDrive* as published.
-# Load with CoreConfig.from_dict(OmegaConf.to_container(cfg)); every field of the dataclasses is listed here.
+# Load with CoreConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)); every field of the dataclasses is listed
+# here. The time step is set once, by dt_s: postprocess.dt_s and forecast.dt interpolate it (relative interpolations,
+# so they also follow it when this file is composed elsewhere, e.g. at planner.<name>.core).
 mode: flowdrive_star                  # flowdrive (1 sample, no guidance) | flowdrive_star (K guided candidates)
 horizon_steps: 40                     # [steps] poses after the current one
-dt_s: 0.1                             # [s] between poses
+dt_s: 0.1                             # [s] between poses (the one time step: the sections below follow it)
 default_speed_limit_mps: 15.0         # [m/s] post-processing limit where the lane under ego has none
 score_single_candidate: false         # flowdrive mode: also score the sample (enables the emergency brake)
 require_map: true                     # no lane within map_check_radius_m of ego -> brake plan
@@ -28,7 +30,7 @@ postprocess:
   enforce_speed_limit: true           # cap segment speeds at the lane's speed limit
   recompute_headings: true            # headings from the corrected positions (official: smoothed network headings)
   heading_min_speed_mps: 0.5          # [m/s] slower points keep the previous heading
-  dt_s: 0.1                           # [s]
+  dt_s: ${..dt_s}                     # [s] = the top-level dt_s
   min_segment_m: 1.0e-06              # [m] shorter segments have no direction of their own
 scorer:
   mode: default                       # default (adds speed limit and red light) | pdm_compat (tuplan_garage)
@@ -65,7 +67,7 @@ forecast:
   hold_steps: 2                       # [steps] footprints recomputed every this many steps
   velocity_direction_min_speed_mps: 0.5  # [m/s] faster agents move along their velocity vector
   stopped_speed_mps: 0.05             # [m/s] slower agents count as stopped
-  dt: 0.1                             # [s]
+  dt: ${..dt_s}                       # [s] = the top-level dt_s
   centerline_fallback_m: 100.0        # [m] straight centreline ahead of ego when there is no route
 tracker:                              # LQR + kinematic bicycle (PDM's parameters)
   q_longitudinal: 10.0                # velocity error weight

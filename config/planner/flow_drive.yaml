@@ -3,7 +3,7 @@
 # nuPlan instantiates every top-level entry under cfg.planner; override as planner.flow_drive.<key>=<value>,
 # e.g. planner.flow_drive.core.sampling.num_steps=4. Units in the comments.
 defaults:
-  - /core@flow_drive.core: default  # the planner-step settings, config/core/default.yaml (mode set below)
+  - /core@flow_drive.core: default  # the planner-step settings, config/core/default.yaml (its mode: `mode` below)
   - _self_
 
 flow_drive:
@@ -11,15 +11,13 @@ flow_drive:
   _convert_: all
   checkpoint_path: null           # FlowDrive checkpoint (checked in initialize()); null: the embedded model
   checkpoint_format: flowdrive    # flowdrive (flowdrive train) | official (released .pth) | lightning (run_training)
-  mode: flowdrive                 # flowdrive (one sample) | flowdrive_star (K guided candidates + scoring)
+  mode: flowdrive                 # flowdrive (one sample) | flowdrive_star (guided candidates, scored); sets core.mode
   device: cpu                     # cpu | cuda | cuda:N | auto
   num_threads: null               # torch CPU threads per worker process (null: torch's default)
   output_horizon_s: 8.0           # [s] returned trajectory; > 4 s is extended at constant velocity (4.0 = official)
   seed: 0                         # [-] sampling noise of step i uses seed + i
   random_weights: false           # true with checkpoint_path null: untrained network (smoke tests only)
   planner_name: null              # name results are filed under (null: flow_drive)
-  core:
-    mode: flowdrive               # the composed core node says the same (the planner sets core.mode from mode)
   features: null                  # FeatureConfig overrides (null: the released layout, docs/features.md)
   conversion:                     # devkit -> Scene (flowdrive_planner.nuplan.convert.ConversionConfig)
     map_radius_m: 100.0           # [m] half-size of the map query window around the rear axle

@@ -3,7 +3,7 @@
 # nuPlan instantiates every top-level entry under cfg.planner; override as planner.flow_drive_star.<key>=<value>,
 # e.g. planner.flow_drive_star.core.sampling.num_steps=4. Units in the comments.
 defaults:
-  - /core@flow_drive_star.core: default  # the planner-step settings, config/core/default.yaml (mode set below)
+  - /core@flow_drive_star.core: default  # the planner-step settings, config/core/default.yaml (its mode: `mode` below)
   - _self_
 
 flow_drive_star:
@@ -11,7 +11,7 @@ flow_drive_star:
   _convert_: all
   checkpoint_path: null           # FlowDrive checkpoint (checked in initialize()); null: the embedded model
   checkpoint_format: flowdrive    # flowdrive (flowdrive train) | official (released .pth) | lightning (run_training)
-  mode: flowdrive_star            # flowdrive_star (K guided candidates + scoring) | flowdrive (one sample)
+  mode: flowdrive_star            # flowdrive_star (guided candidates, scored) | flowdrive (one sample); sets core.mode
   device: cpu                     # cpu | cuda | cuda:N | auto
   num_threads: null               # torch CPU threads per worker process (null: torch's default)
   output_horizon_s: 8.0           # [s] returned trajectory; > 4 s is extended at constant velocity (4.0 = official)
