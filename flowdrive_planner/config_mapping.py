@@ -9,12 +9,14 @@ say what each value must be:
   ``bool`` is never taken for a number);
 - ``Optional[X]``: ``None`` or an ``X``; ``Literal[...]``: one of the literals; an ``Enum``: a member, its name or
   its value;
-- ``Tuple[X, ...]`` / ``Tuple[X, Y]`` / ``List[X]``: a list or tuple (becomes a tuple / list), each item an ``X``;
+- ``Tuple[X, ...]`` / ``Tuple[X, Y]`` / ``List[X]``: a list, tuple or other sequence (becomes a tuple / list),
+  each item an ``X``;
 - ``Dict[str, X]`` / ``Mapping[str, X]``: a mapping; ``Any``: anything.
 
 Absent keys take the field defaults. Every error is a ``ValueError`` that names the dotted path
 (``CoreConfig.sampling.num_steps``), what was expected and what arrived; an unknown key names the allowed keys.
-OmegaConf containers are converted by the caller (``OmegaConf.to_container(node, resolve=True)``).
+Callers convert OmegaConf nodes with ``OmegaConf.to_container(node, resolve=True)``; a ``DictConfig`` / ``ListConfig``
+is accepted as it is too (a mapping / a sequence; interpolations resolve on access).
 
 :func:`check_types` applies the same rules to an instance built directly (the settings dataclasses call it first in
 ``__post_init__``, then check their ranges with :mod:`flowdrive_planner.validation`). :func:`to_mapping` is the
@@ -86,7 +88,7 @@ def _convert(path: str, hint: Any, value: Any) -> Any:
             return value
         raise ValueError(f"{path}: expected one of {list(args)}, got {_describe(value)}")
     if origin in (tuple, list):
-        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple)):
+        if isinstance(value, (str, bytes)) or not isinstance(value, collections.abc.Sequence):  # also a ListConfig
             raise _fail(path, hint, value)
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):

@@ -9,6 +9,7 @@ Types of mappings (YAML nodes) are checked earlier, by :func:`flowdrive_planner.
 
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
 import math
 import numbers
@@ -196,12 +197,12 @@ def check_numbers(
     at_most: Optional[float] = None,
     below: Optional[float] = None,
 ) -> Tuple[Any, ...]:
-    """``values`` (a list or tuple of finite numbers, or of ints with ``integer``) as a tuple (floats unless
-    ``integer``), after checking the count (``length``, or ``len(labels)`` with the labels in the message;
-    at least ``min_length``), the bounds of every value and the order (strictly ``increasing`` or
+    """``values`` (a list, tuple or other sequence of finite numbers, or of ints with ``integer``) as a tuple
+    (floats unless ``integer``), after checking the count (``length``, or ``len(labels)`` with the labels in the
+    message; at least ``min_length``), the bounds of every value and the order (strictly ``increasing`` or
     ``non_decreasing``)."""
     kind = "ints" if integer else "finite numbers"
-    if isinstance(values, (str, bytes)) or not isinstance(values, (list, tuple)):
+    if isinstance(values, (str, bytes)) or not isinstance(values, collections.abc.Sequence):
         raise ValueError(f"{name}: expected a sequence of {kind}, got {values!r}")
     if labels:
         length = len(labels)

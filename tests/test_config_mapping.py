@@ -134,6 +134,14 @@ def test_check_types_converts_and_checks_direct_construction() -> None:
         Outer(inner={"size": "2"})  # type: ignore[arg-type]
 
 
+def test_omegaconf_nodes_are_read_as_mappings_and_sequences() -> None:
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.create({"inner": {"size": 4}, "offsets": [1, 2]})  # a DictConfig holding a ListConfig
+    built = from_mapping(Outer, node)
+    assert built.inner == Inner(size=4) and built.offsets == (1.0, 2.0)
+
+
 def test_only_dataclasses_and_mappings_are_accepted() -> None:
     with pytest.raises(TypeError, match="expected a dataclass type"):
         from_mapping(dict, {})  # type: ignore[type-var]
