@@ -4,10 +4,11 @@ Without a checkpoint the network shipped in the package is used (:mod:`flowdrive
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, cast
 
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model.loading import load_network
+from flowdrive_planner.planning.candidates import PlannerMode
 from flowdrive_planner.planning.core import CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.seeding import step_generator
 from flowdrive_planner.world.simulation.interface import (
@@ -58,4 +59,6 @@ def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDriveSimPlan
     if checkpoint is None and checkpoint_format != "flowdrive":
         raise ValueError(f"planner {mode}: --checkpoint-format {checkpoint_format} needs --checkpoint")
     net = load_network(checkpoint, checkpoint_format)
-    return FlowDriveSimPlanner(FlowDriveCore(net, CoreConfig(mode=mode)), int(options.get("seed", 0)), mode)
+    return FlowDriveSimPlanner(
+        FlowDriveCore(net, CoreConfig(mode=cast(PlannerMode, mode))), int(options.get("seed", 0)), mode
+    )
