@@ -7,7 +7,7 @@
    planner with the devkit's ``build_planners(cfg.planner, None)``, as the servicer does on ``InitializePlanner``.
 4. Initialize the planner with an empty route and no map, which loads its network (the configured checkpoint).
 
-Run at image build time (``docker/Dockerfile``) and by ``tests/nuplan/test_submission.py``::
+Run at image build time (``docker/Dockerfile``) and by ``tests/nuplan/simulation/test_submission.py``::
 
     python docker/check_image.py [--entrypoint docker/entrypoint.sh] [--no-load] [hydra overrides ...]
 """

@@ -1,10 +1,11 @@
 """:class:`FlowDriveFeatureBuilder`: the devkit feature builder of the FlowDrive inputs.
 
 Both devkit entry points go through the same path, devkit objects -> :class:`~flowdrive_planner.scene.Scene`
-(:class:`~flowdrive_planner.nuplan.convert.SceneConverter`) -> :func:`~flowdrive_planner.features.build_features`,
-so training features (``get_features_from_scenario``, cached with ``run_training py_func=cache``) equal the ones
-the planner sees in simulation (``get_features_from_simulation``). The one builder yields all inputs: neighbour
-agents, static objects, lanes and route lanes (a split into three builders would only repeat the conversion).
+(:class:`~flowdrive_planner.nuplan.simulation.convert.SceneConverter`) ->
+:func:`~flowdrive_planner.features.build_features`, so training features (``get_features_from_scenario``, cached
+with ``run_training py_func=cache``) equal the ones the planner sees in simulation (``get_features_from_simulation``).
+The one builder yields all inputs: neighbour agents, static objects, lanes and route lanes (a split into three
+builders would only repeat the conversion).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from nuplan.planning.training.preprocessing.feature_builders.abstract_feature_bu
 from nuplan.planning.training.preprocessing.features.abstract_model_feature import AbstractModelFeature
 
 from flowdrive_planner.features import FeatureConfig, build_features
-from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
+from flowdrive_planner.nuplan.simulation.convert import ConversionConfig, SceneConverter
 from flowdrive_planner.scene import Scene
 
 __all__ = ["FlowDriveFeatureBuilder"]

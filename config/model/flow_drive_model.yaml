@@ -1,8 +1,8 @@
-# FlowDrive as a devkit TorchModuleWrapper (flowdrive_planner.nuplan.model_wrapper.FlowDriveModel) for the devkit's
-# run_training (`+training=training_flow_drive_model`, or `model=flow_drive_model` in an experiment of your own) and
-# its ml_planner. Search path: hydra.searchpath=[pkg://flowdrive_planner.config, ...] (docs/nuplan.md).
+# FlowDrive as a devkit TorchModuleWrapper (flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel) for the
+# devkit's run_training (`+training=training_flow_drive_model`, or `model=flow_drive_model` in an experiment of your
+# own) and its ml_planner. Search path: hydra.searchpath=[pkg://flowdrive_planner.config, ...] (docs/nuplan.md).
 # Override as model.<key>=<value>, e.g. model.network.hidden_dim=96. Units in the comments.
-_target_: flowdrive_planner.nuplan.model_wrapper.FlowDriveModel
+_target_: flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel
 _convert_: all
 
 # Target and output poses: the devkit's EgoTrajectoryTargetBuilder (ego rear-axle frame of the current state).
@@ -51,7 +51,7 @@ features:                          # flowdrive_planner.features.FeatureConfig of
   min_speed_for_yaw_rate: 0.2      # [m/s] below this |vx| the yaw rate and steering angle are 0
   official_is_route: false         # true: the official lanes_is_route (only the first num_route_lanes route lanes)
 
-conversion:                        # devkit -> Scene (flowdrive_planner.nuplan.convert.ConversionConfig)
+conversion:                        # devkit -> Scene (flowdrive_planner.nuplan.simulation.convert.ConversionConfig)
   map_radius_m: 100.0              # [m] half-size of the map query window around the rear axle
   history_frames: ${model.network.history}  # [frames] ego / agent history, current included (2 s at 10 Hz)
   past_time_horizon_s: 2.0         # [s] history asked from a scenario (feature caching)

@@ -1,9 +1,10 @@
-# The rectified-flow loss of model=flow_drive_model (flowdrive_planner.nuplan.flow_objective.FlowMatchingObjective),
-# the same loss as our trainer (augmentation, official time grid, plain MSE on normalized (x, y, cos, sin)).
+# The rectified-flow loss of model=flow_drive_model
+# (flowdrive_planner.nuplan.training.flow_objective.FlowMatchingObjective), the same loss as our trainer
+# (augmentation, official time grid, plain MSE on normalized (x, y, cos, sin)).
 # A devkit `objective` entry: select with objective=[flow_matching_objective]; override as
 # objective.flow_matching_objective.<key>=<value>. The devkit adds scenario_type_loss_weighting.
 flow_matching_objective:
-  _target_: flowdrive_planner.nuplan.flow_objective.FlowMatchingObjective
+  _target_: flowdrive_planner.nuplan.training.flow_objective.FlowMatchingObjective
   _convert_: all
   weight: 1.0                      # [-] factor on the loss
   time_sampling: grid              # grid (official: t = k / time_scale, k uniform in 0..time_scale-1) | uniform

@@ -7,7 +7,7 @@ defaults:
   - _self_
 
 flow_drive:
-  _target_: flowdrive_planner.nuplan.planner.FlowDrivePlanner
+  _target_: flowdrive_planner.nuplan.simulation.planner.FlowDrivePlanner
   _convert_: all
   checkpoint_path: null           # FlowDrive checkpoint (checked in initialize()); null: the embedded model
   checkpoint_format: flowdrive    # flowdrive (flowdrive train) | official (released .pth) | lightning (run_training)
@@ -21,7 +21,7 @@ flow_drive:
   core:
     mode: flowdrive               # the composed core node says the same (the planner sets core.mode from mode)
   features: null                  # FeatureConfig overrides (null: the released layout, docs/features.md)
-  conversion:                     # devkit -> Scene (flowdrive_planner.nuplan.convert.ConversionConfig)
+  conversion:                     # devkit -> Scene (flowdrive_planner.nuplan.simulation.convert.ConversionConfig)
     map_radius_m: 100.0           # [m] half-size of the map query window around the rear axle
     history_frames: 21            # [frames] ego / agent history, current included (2 s at 10 Hz)
     past_time_horizon_s: 2.0      # [s] history asked from a scenario (feature caching)

@@ -1,8 +1,8 @@
-# The embedded world's scenarios as devkit scenarios (flowdrive_planner.nuplan.synthetic, docs/nuplan.md).
+# The embedded world's scenarios as devkit scenarios (flowdrive_planner.nuplan.synthetic.scenario, docs/nuplan.md).
 # Select with `scenario_builder=synthetic` (and NUPLAN_SIMULATION_ALLOW_ANY_BUILDER=1 for run_simulation); no
 # nuPlan data or maps are needed. The devkit's scenario filter narrows the suite further (scenario_types,
 # scenario_tokens, num_scenarios_per_type, limit_total_scenarios); nuPlan log names are ignored.
-_target_: flowdrive_planner.nuplan.synthetic_builder.SyntheticScenarioBuilder
+_target_: flowdrive_planner.nuplan.synthetic.scenario_builder.SyntheticScenarioBuilder
 _convert_: all
 suite: synthetic-val  # config/suite/<name>.yaml: 15 types x 10 scenarios (seeds fixed there)
 per_type: null        # [scenarios] first N of each type (null: all 10)

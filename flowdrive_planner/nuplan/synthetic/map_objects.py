@@ -1,9 +1,13 @@
-"""Devkit map objects over the embedded world's lanes, blocks and areas (used by :class:`SyntheticMap`)."""
+"""Devkit map objects over the embedded world's lanes, blocks and areas.
+
+The objects ask their map for the lane graph through :class:`MapObjectOwner`, which
+:class:`~flowdrive_planner.nuplan.synthetic.map.SyntheticMap` implements; this module does not import the map.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
+from typing import AbstractSet, Any, Dict, List, Optional, Protocol, Sequence, Tuple
 
 import numpy as np
 from nuplan.common.actor_state.state_representation import Point2D, StateSE2
@@ -22,12 +26,11 @@ from nuplan.common.maps.maps_datatypes import IntersectionType, LaneConnectorTyp
 from shapely.geometry import LineString, Point, Polygon
 
 from flowdrive_planner.map_view import Lane as OurLane
-
-if TYPE_CHECKING:  # the map owns its objects; imported for annotations only
-    from flowdrive_planner.nuplan.synthetic_map import SyntheticMap
+from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = [
     "BLOCK_MARGIN_M",
+    "MapObjectOwner",
     "SyntheticArea",
     "SyntheticBlock",
     "SyntheticIntersection",
@@ -38,6 +41,33 @@ __all__ = [
 
 BLOCK_MARGIN_M = 1.0  # [m] drivable surface this close to a block's lanes belongs to the block
 _TURNS = {"straight": LaneConnectorType.STRAIGHT, "left": LaneConnectorType.LEFT, "right": LaneConnectorType.RIGHT}
+
+
+class MapObjectOwner(Protocol):
+    """What a map object asks of the map that owns it (ids are our lane / roadblock ids unless named devkit)."""
+
+    @property
+    def road_network(self) -> RoadNetwork:
+        """The network the objects describe."""
+
+    @property
+    def signalled(self) -> AbstractSet[str]:
+        """Our ids of the lanes with a traffic light."""
+
+    def devkit_id(self, source_id: str) -> str:
+        """The devkit id of our lane or roadblock id."""
+
+    def source_id(self, devkit_id: str) -> str:
+        """Our lane or roadblock id of a devkit id."""
+
+    def has_lane(self, source_id: str) -> bool:
+        """Whether our lane id is in the network."""
+
+    def lane_object(self, source_id: str) -> LaneGraphEdgeMapObject:
+        """The devkit lane / lane connector of our lane id."""
+
+    def block_object(self, source_id: str) -> SyntheticBlock:
+        """The devkit roadblock / roadblock connector of our roadblock id."""
 
 
 class SyntheticPolyline(PolylineMapObject):
@@ -92,10 +122,10 @@ class _LaneMixin:
     """The lane-graph behaviour shared by :class:`SyntheticLane` and :class:`SyntheticLaneConnector`."""
 
     id: str
-    world: SyntheticMap
+    world: MapObjectOwner
     source: OurLane
 
-    def _setup(self, lane: OurLane, world: SyntheticMap) -> None:
+    def _setup(self, lane: OurLane, world: MapObjectOwner) -> None:
         self.source = lane
         self.world = world
         self._polygon = lane.polygon if lane.polygon is not None else Polygon()
@@ -179,7 +209,7 @@ class _LaneMixin:
 class SyntheticLane(_LaneMixin, Lane):
     """A lane of the synthetic network (devkit ``Lane``)."""
 
-    def __init__(self, devkit_id: str, lane: OurLane, world: SyntheticMap) -> None:
+    def __init__(self, devkit_id: str, lane: OurLane, world: MapObjectOwner) -> None:
         Lane.__init__(self, devkit_id)
         self._setup(lane, world)
 
@@ -190,7 +220,7 @@ class SyntheticLane(_LaneMixin, Lane):
 class SyntheticLaneConnector(_LaneMixin, LaneConnector):
     """A lane connector of the synthetic network (devkit ``LaneConnector``)."""
 
-    def __init__(self, devkit_id: str, lane: OurLane, world: SyntheticMap) -> None:
+    def __init__(self, devkit_id: str, lane: OurLane, world: MapObjectOwner) -> None:
         LaneConnector.__init__(self, devkit_id)
         self._setup(lane, world)
 
@@ -203,7 +233,7 @@ class SyntheticBlock(RoadBlockGraphEdgeMapObject):
     """A roadblock or roadblock connector: the lanes of one ``roadblock_id``."""
 
     def __init__(
-        self, devkit_id: str, source_id: str, lane_ids: Sequence[str], polygon: Polygon, world: SyntheticMap
+        self, devkit_id: str, source_id: str, lane_ids: Sequence[str], polygon: Polygon, world: MapObjectOwner
     ) -> None:
         super().__init__(devkit_id)
         self.source_id = source_id

@@ -6,7 +6,7 @@ Timing: iteration ``i`` is frame ``start_index + i`` of the log (0.1 s apart); 1
 steps (15 s); the 2 s before iteration 0 are the past. Time points are ``TIME_ORIGIN_US`` + the frame time.
 Objects: ego as rear-axle devkit ``EgoState`` objects; agents (vehicles, pedestrians, bicycles) and static objects
 as ``DetectionsTracks`` with ``track_token`` = our track id; lights on lane connectors (ids of the
-:class:`~flowdrive_planner.nuplan.synthetic_map.SyntheticMap`); the route as devkit roadblock ids. A scenario
+:class:`~flowdrive_planner.nuplan.synthetic.map.SyntheticMap`); the route as devkit roadblock ids. A scenario
 pickles as its ``(seed, type)`` and is regenerated (byte-identically) where it is unpickled.
 """
 
@@ -37,7 +37,7 @@ from nuplan.planning.scenario_builder.abstract_scenario import AbstractScenario
 from nuplan.planning.simulation.observation.observation_type import DetectionsTracks, Sensors
 from nuplan.planning.simulation.trajectory.trajectory_sampling import TrajectorySampling
 
-from flowdrive_planner.nuplan.synthetic_map import SyntheticMap
+from flowdrive_planner.nuplan.synthetic.map import SyntheticMap
 from flowdrive_planner.scene import AgentType, StaticObjectType, TrafficLightStatus
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.synthetic.scenario import STEP_S, Scenario

@@ -18,9 +18,9 @@ from hydra import compose, initialize_config_dir
 from nuplan.common.actor_state.tracked_objects_types import TrackedObjectType
 from nuplan.planning.scenario_builder.scenario_filter import ScenarioFilter
 
-from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
-from flowdrive_planner.nuplan.synthetic import SyntheticScenario, scenario_token
-from flowdrive_planner.nuplan.synthetic_builder import SyntheticScenarioBuilder
+from flowdrive_planner.nuplan.simulation.convert import ConversionConfig, SceneConverter
+from flowdrive_planner.nuplan.synthetic.scenario import SyntheticScenario, scenario_token
+from flowdrive_planner.nuplan.synthetic.scenario_builder import SyntheticScenarioBuilder
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES
 from tests.nuplan.devkit_world import simulation_input

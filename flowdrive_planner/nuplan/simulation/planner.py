@@ -1,9 +1,10 @@
 """:class:`FlowDrivePlanner`: the FlowDrive / FlowDrive* planning core as a nuPlan ``AbstractPlanner``.
 
 A thin adapter: each step converts the devkit input into a :class:`~flowdrive_planner.scene.Scene`
-(:class:`~flowdrive_planner.nuplan.convert.SceneConverter`), runs :class:`~flowdrive_planner.planning.FlowDriveCore`
-and returns its plan as an ``InterpolatedTrajectory`` of devkit ``EgoState`` objects that starts with the current
-state (41 states for the 4 s plan, 81 when extended to 8 s at constant velocity).
+(:class:`~flowdrive_planner.nuplan.simulation.convert.SceneConverter`), runs
+:class:`~flowdrive_planner.planning.FlowDriveCore` and returns its plan as an ``InterpolatedTrajectory`` of devkit
+``EgoState`` objects that starts with the current state (41 states for the 4 s plan, 81 when extended to 8 s at
+constant velocity).
 
 - The constructor stores paths and plain settings only (the devkit builds one planner per scenario and ships it to
   the workers with pickle); the network is loaded in :meth:`FlowDrivePlanner.initialize` and cached per process.
@@ -37,9 +38,9 @@ from nuplan.planning.simulation.trajectory.interpolated_trajectory import Interp
 
 from flowdrive_planner.features import FeatureConfig, build_features
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, import_official_checkpoint, load_checkpoint
-from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
-from flowdrive_planner.nuplan.lightning_checkpoint import read_lightning_checkpoint
-from flowdrive_planner.nuplan.trajectory import extend_constant_velocity, plan_to_ego_states
+from flowdrive_planner.nuplan.simulation.convert import ConversionConfig, SceneConverter
+from flowdrive_planner.nuplan.simulation.lightning_checkpoint import read_lightning_checkpoint
+from flowdrive_planner.nuplan.simulation.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.fallback import brake_along_path
 

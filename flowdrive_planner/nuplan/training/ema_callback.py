@@ -2,7 +2,7 @@
 
 It reuses :class:`~flowdrive_planner.model.ema.EMA` (default: the official effective decay
 ``min((1 + u) / (10 + u), 0.9999)``) on ``pl_module.model.net`` of a ``LightningModuleWrapper`` around
-:class:`~flowdrive_planner.nuplan.model_wrapper.FlowDriveModel`:
+:class:`~flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel`:
 
 - **Update** after every real optimizer step, through a torch optimizer step hook registered at train start (the
   same in Lightning 1.x and 2.x, whose batch-end hooks disagree about when ``global_step`` moves; steps that AMP
@@ -26,8 +26,8 @@ import pytorch_lightning as pl
 import torch
 
 from flowdrive_planner.model.ema import EMA, EMASchedule
-from flowdrive_planner.nuplan.lightning_checkpoint import NET_PREFIX
-from flowdrive_planner.nuplan.model_wrapper import FlowDriveModel
+from flowdrive_planner.nuplan.simulation.lightning_checkpoint import NET_PREFIX
+from flowdrive_planner.nuplan.training.model_wrapper import FlowDriveModel
 
 __all__ = ["FlowDriveEMACallback"]
 

@@ -12,10 +12,10 @@ pytest.importorskip("nuplan")
 
 from omegaconf import OmegaConf
 
-from flowdrive_planner.nuplan.ema_callback import FlowDriveEMACallback
-from flowdrive_planner.nuplan.flow_objective import FlowMatchingObjective
-from flowdrive_planner.nuplan.model_wrapper import FlowDriveModel
-from flowdrive_planner.nuplan.safe_checkpoint_callback import SafeCheckpointCallback
+from flowdrive_planner.nuplan.training.ema_callback import FlowDriveEMACallback
+from flowdrive_planner.nuplan.training.flow_objective import FlowMatchingObjective
+from flowdrive_planner.nuplan.training.model_wrapper import FlowDriveModel
+from flowdrive_planner.nuplan.training.safe_checkpoint_callback import SafeCheckpointCallback
 from flowdrive_planner.training.augmentation import AugmentationConfig
 
 
@@ -28,7 +28,7 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     from nuplan.planning.script.builders.splitter_builder import build_splitter
     from nuplan.planning.script.builders.training_metrics_builder import build_training_metrics
 
-    from flowdrive_planner.nuplan.splitter import FractionSplitter
+    from flowdrive_planner.nuplan.training.splitter import FractionSplitter
 
     config_dir = str(Path(devkit_script.__file__).parent / "config" / "training")
     searchpath = (
@@ -61,5 +61,5 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     assert isinstance(callbacks[0], FlowDriveEMACallback) and isinstance(callbacks[1], SafeCheckpointCallback)
     assert "data_augmentation" not in cfg  # the objective augments
     # the model YAML lists every ModelConfig field with its default
-    node = OmegaConf.load(Path(__file__).resolve().parents[2] / "config" / "model" / "flow_drive_model.yaml")
+    node = OmegaConf.load(Path(__file__).resolve().parents[3] / "config" / "model" / "flow_drive_model.yaml")
     assert FlowDriveModel(network=OmegaConf.to_container(node.network)).net.num_parameters() == 5_533_316

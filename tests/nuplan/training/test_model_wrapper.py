@@ -24,12 +24,15 @@ from torch.utils.data import DataLoader
 from flowdrive_planner.flow.loss import flow_matching_loss
 from flowdrive_planner.model import CheckpointError
 from flowdrive_planner.model.ema import EMA
-from flowdrive_planner.nuplan.ema_callback import FlowDriveEMACallback
-from flowdrive_planner.nuplan.flow_objective import FlowMatchingObjective
-from flowdrive_planner.nuplan.lightning_checkpoint import convert_lightning_checkpoint, sanitize_lightning_checkpoint
-from flowdrive_planner.nuplan.model_wrapper import FEATURE_KEY, FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveModel
-from flowdrive_planner.nuplan.planner import clear_network_cache, load_network
-from flowdrive_planner.nuplan.safe_checkpoint_callback import SafeCheckpointCallback
+from flowdrive_planner.nuplan.simulation.lightning_checkpoint import (
+    convert_lightning_checkpoint,
+    sanitize_lightning_checkpoint,
+)
+from flowdrive_planner.nuplan.simulation.planner import clear_network_cache, load_network
+from flowdrive_planner.nuplan.training.ema_callback import FlowDriveEMACallback
+from flowdrive_planner.nuplan.training.flow_objective import FlowMatchingObjective
+from flowdrive_planner.nuplan.training.model_wrapper import FEATURE_KEY, FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveModel
+from flowdrive_planner.nuplan.training.safe_checkpoint_callback import SafeCheckpointCallback
 from flowdrive_planner.planning.candidates import decode_candidates
 from flowdrive_planner.training.augmentation import AugmentationConfig
 from flowdrive_planner.training.dataset import TrainingBatch
@@ -280,7 +283,7 @@ def test_a_lightning_state_dict_loads_through_load_network(batch: Batch, tmp_pat
         load_network(str(unsafe), "lightning", torch.device("cpu"), None)
     dropped = sanitize_lightning_checkpoint(checkpoint)
     assert dropped == [
-        "hyper_parameters['objectives'][0] (flowdrive_planner.nuplan.flow_objective.FlowMatchingObjective)"
+        "hyper_parameters['objectives'][0] (flowdrive_planner.nuplan.training.flow_objective.FlowMatchingObjective)"
     ]
     assert checkpoint["hyper_parameters"]["optimizer"] == {
         "_target_": "torch.optim.Adam",

@@ -110,8 +110,8 @@ def _load(path: Path, map_location: Any, trusted: bool) -> Any:
             f"Lightning checkpoint {str(path)!r}: torch.load(weights_only=True) refused it ({detail}). Checkpoints "
             "written by Lightning 2.x with the SafeCheckpointCallback (config/training/training_flow_drive_model.yaml) "
             "load safely; for another (e.g. Lightning 1.x) checkpoint you trust, convert it once with "
-            "flowdrive_planner.nuplan.lightning_checkpoint.convert_lightning_checkpoint(path, out, trusted=True) and "
-            "load the result with checkpoint_format: flowdrive"
+            "flowdrive_planner.nuplan.simulation.lightning_checkpoint.convert_lightning_checkpoint(path, out, "
+            "trusted=True) and load the result with checkpoint_format: flowdrive"
         ) from error
 
 

@@ -13,10 +13,10 @@ import nuplan.planning.script as devkit_script
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from flowdrive_planner.nuplan.planner import FlowDrivePlanner
+from flowdrive_planner.nuplan.simulation.planner import FlowDrivePlanner
 from flowdrive_planner.planning import CoreConfig
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
 PLANNER_CONFIGS = sorted(path.stem for path in (CONFIG_DIR / "planner").glob("*.yaml"))
 SIMULATION_DIR = str(Path(devkit_script.__file__).parent / "config" / "simulation")
 SEARCHPATH = (

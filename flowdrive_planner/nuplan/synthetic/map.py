@@ -28,7 +28,7 @@ from nuplan.common.maps.abstract_map_objects import (
 from nuplan.common.maps.maps_datatypes import RasterLayer, SemanticMapLayer
 from shapely.geometry import Point, Polygon
 
-from flowdrive_planner.nuplan.synthetic_map_objects import (
+from flowdrive_planner.nuplan.synthetic.map_objects import (
     BLOCK_MARGIN_M,
     SyntheticArea,
     SyntheticBlock,

@@ -10,10 +10,11 @@ ego rear-axle frame of the current state, the frame of our features and of the o
 model(features)`` and then ``objective.compute(predictions, targets, scenarios)``: the forward pass never sees the
 targets, but the rectified-flow loss evaluates the decoder at ``x_t = (1 - t) z + t x``, built from the target ``x``.
 Our trainer also augments the ego state *and* the target future together before encoding (the official
-StatePerturbation), so even the encoding has to wait for the targets. So in training mode :meth:`FlowDriveModel.forward`
-does no computation: it returns a :class:`FlowDriveFlowInput` (the batched raw features and the network) under
-``flow_drive_flow_input``, and :class:`~flowdrive_planner.nuplan.flow_objective.FlowMatchingObjective` runs exactly
-our trainer's loss on it (augment, normalize the future, encode, ``flow_matching_terms``). Everything runs inside
+StatePerturbation), so even the encoding has to wait for the targets. So in training mode
+:meth:`FlowDriveModel.forward` does no computation: it returns a :class:`FlowDriveFlowInput` (the batched raw features
+and the network) under ``flow_drive_flow_input``, and
+:class:`~flowdrive_planner.nuplan.training.flow_objective.FlowMatchingObjective` runs exactly our trainer's loss on it
+(augment, normalize the future, encode, ``flow_matching_terms``). Everything runs inside
 ``LightningModuleWrapper.training_step``, i.e. inside the DDP-wrapped forward, so gradients are synchronised.
 
 In eval mode (validation, ``ml_planner``) :meth:`FlowDriveModel.forward` encodes once and returns a devkit
@@ -22,8 +23,8 @@ In eval mode (validation, ``ml_planner``) :meth:`FlowDriveModel.forward` encodes
 
 The module's extra state (``get_extra_state``, key ``model._extra_state`` in the Lightning ``state_dict``) holds the
 network config, the normalization statistics and the EMA (when :class:`FlowDriveEMACallback` attached one), so a
-checkpoint rebuilds the network alone (:mod:`flowdrive_planner.nuplan.lightning_checkpoint`) and a resumed run
-restores its EMA.
+checkpoint rebuilds the network alone (:mod:`flowdrive_planner.nuplan.simulation.lightning_checkpoint`) and a resumed
+run restores its EMA.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from flowdrive_planner.features import FeatureConfig, FlowDriveFeatures
 from flowdrive_planner.flow import ScheduleName, sample_candidates
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, SceneContext
 from flowdrive_planner.model.ema import EMA
-from flowdrive_planner.nuplan.lightning_checkpoint import model_extra_state, parse_model_extra_state
+from flowdrive_planner.nuplan.simulation.lightning_checkpoint import model_extra_state, parse_model_extra_state
 from flowdrive_planner.planning.candidates import SamplingConfig, decode_candidates
 
 __all__ = ["FEATURE_KEY", "FLOW_INPUT_KEY", "TRAJECTORY_KEY", "FlowDriveFlowInput", "FlowDriveModel"]
@@ -135,7 +136,8 @@ class FlowDriveModel(TorchModuleWrapper):
             horizon; anything else is an error).
         network: :class:`ModelConfig` fields (None or missing fields: the official network).
         features: :class:`FeatureConfig` fields of the feature builder (its layout must match ``network``).
-        conversion: :class:`~flowdrive_planner.nuplan.convert.ConversionConfig` fields of the feature builder.
+        conversion: :class:`~flowdrive_planner.nuplan.simulation.convert.ConversionConfig` fields of the feature
+            builder.
         sampling_steps: Euler steps of the eval-mode sample.
         sampling_schedule: ``uniform`` or ``official`` (see :mod:`flowdrive_planner.flow.schedule`).
         sampling_seed: noise seed of the eval-mode sample (every call draws the same noise for a given batch size).

@@ -15,9 +15,9 @@ import numpy as np
 import torch
 from nuplan.planning.simulation.trajectory.interpolated_trajectory import InterpolatedTrajectory
 
-import flowdrive_planner.nuplan.planner as planner_module
+import flowdrive_planner.nuplan.simulation.planner as planner_module
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, save_checkpoint
-from flowdrive_planner.nuplan.planner import FlowDrivePlanner, FlowDrivePlannerReport
+from flowdrive_planner.nuplan.simulation.planner import FlowDrivePlanner, FlowDrivePlannerReport
 from tests.nuplan.devkit_world import RoadScenario, simulation_input
 
 
@@ -130,7 +130,7 @@ def test_a_failing_step_returns_a_brake_plan_and_warns(checkpoint: Path, caplog:
     scenario = RoadScenario()
     current_input, _ = simulation_input(scenario)
     uninitialized = FlowDrivePlanner(checkpoint_path=str(checkpoint))
-    with caplog.at_level(logging.WARNING, logger="flowdrive_planner.nuplan.planner"):
+    with caplog.at_level(logging.WARNING, logger="flowdrive_planner.nuplan.simulation.planner"):
         trajectory = uninitialized.compute_trajectory(current_input)
     assert "initialize() was not called" in caplog.text
     sampled = trajectory.get_sampled_trajectory()

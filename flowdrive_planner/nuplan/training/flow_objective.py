@@ -1,7 +1,7 @@
 """:class:`FlowMatchingObjective`: our rectified-flow training loss as a devkit ``AbstractObjective``.
 
-It consumes the :class:`~flowdrive_planner.nuplan.model_wrapper.FlowDriveFlowInput` that
-:class:`~flowdrive_planner.nuplan.model_wrapper.FlowDriveModel` returns (see that module for why the network is
+It consumes the :class:`~flowdrive_planner.nuplan.training.model_wrapper.FlowDriveFlowInput` that
+:class:`~flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel` returns (see that module for why the network is
 evaluated here and not in the forward pass) and the devkit's ``trajectory`` target ``[B, 40, 3]`` (x [m], y [m],
 heading [rad], ego frame). Per batch it runs the steps of our trainer's ``Trainer.loss``:
 
@@ -34,7 +34,7 @@ from nuplan.planning.training.modeling.types import FeaturesType, ScenarioListTy
 from nuplan.planning.training.preprocessing.features.trajectory import Trajectory
 
 from flowdrive_planner.flow.loss import FlowMatchingTerms, flow_matching_terms
-from flowdrive_planner.nuplan.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveFlowInput
+from flowdrive_planner.nuplan.training.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveFlowInput
 from flowdrive_planner.training.augmentation import AugmentationConfig, augment
 from flowdrive_planner.training.distributed import DistInfo
 from flowdrive_planner.training.trainer import future_to_state

@@ -12,7 +12,7 @@ import numpy as np
 from nuplan.common.actor_state.tracked_objects_types import TrackedObjectType
 from nuplan.common.maps.maps_datatypes import TrafficLightStatusData, TrafficLightStatusType
 
-from flowdrive_planner.nuplan.convert import (
+from flowdrive_planner.nuplan.simulation.convert import (
     ConversionConfig,
     SceneConverter,
     agents_from_observations,
@@ -20,8 +20,8 @@ from flowdrive_planner.nuplan.convert import (
     static_objects_from_observation,
     traffic_lights_from_data,
 )
-from flowdrive_planner.nuplan.maps import MapConverter
-from flowdrive_planner.nuplan.trajectory import extend_constant_velocity, plan_to_ego_states
+from flowdrive_planner.nuplan.simulation.maps import MapConverter
+from flowdrive_planner.nuplan.simulation.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.scene import AgentType, StaticObjectType, TrafficLightStatus
 from tests.nuplan.devkit_world import (
     LANE_WIDTH,

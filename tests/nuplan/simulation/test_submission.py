@@ -50,11 +50,11 @@ from nuplan.submission.proto_converters import (
 )
 
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, save_checkpoint
-from flowdrive_planner.nuplan.planner import FlowDrivePlanner
-from flowdrive_planner.nuplan.synthetic import SyntheticScenario
-from flowdrive_planner.nuplan.synthetic_builder import SyntheticMapFactory
+from flowdrive_planner.nuplan.simulation.planner import FlowDrivePlanner
+from flowdrive_planner.nuplan.synthetic.scenario import SyntheticScenario
+from flowdrive_planner.nuplan.synthetic.scenario_builder import SyntheticMapFactory
 
-DOCKER_DIR = Path(__file__).resolve().parents[2] / "docker"
+DOCKER_DIR = Path(__file__).resolve().parents[3] / "docker"
 DEVKIT_ROOT = Path(nuplan.__file__).resolve().parents[1]
 SCENARIO = (7, "starting_straight_traffic_light_intersection_traversal")  # a synthetic scenario with traffic lights
 STEPS = 3

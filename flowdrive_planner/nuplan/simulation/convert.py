@@ -3,9 +3,9 @@
 - :class:`SceneConverter` (one per scenario) turns ``PlannerInput`` + ``PlannerInitialization`` (simulation) or an
   ``AbstractScenario`` at an iteration (training, caching) into a :class:`~flowdrive_planner.scene.Scene`. Both
   paths use the same pieces, so the features of a scenario frame equal those of the simulation input built from
-  it. The map comes from :class:`~flowdrive_planner.nuplan.maps.MapConverter` (lane cache), the route from
-  :class:`~flowdrive_planner.nuplan.route.RouteCorrector` (repaired once, again when ego leaves it).
-- The other direction, a plan -> devkit ``EgoState`` objects, is :mod:`flowdrive_planner.nuplan.trajectory`.
+  it. The map comes from :class:`~flowdrive_planner.nuplan.simulation.maps.MapConverter` (lane cache), the route from
+  :class:`~flowdrive_planner.nuplan.simulation.route.RouteCorrector` (repaired once, again when ego leaves it).
+- The other direction, a plan -> devkit ``EgoState`` objects, is :mod:`flowdrive_planner.nuplan.simulation.trajectory`.
 
 Conventions (``docs/nuplan.md``): ego times are relative to the current state [s]; agent poses are box centres with
 world-frame velocities; traffic lights keep GREEN and RED only, like the devkit's encoding (YELLOW becomes UNKNOWN
@@ -27,8 +27,8 @@ from nuplan.common.maps.maps_datatypes import TrafficLightStatusData, TrafficLig
 from nuplan.planning.scenario_builder.abstract_scenario import AbstractScenario
 from nuplan.planning.simulation.planner.abstract_planner import PlannerInitialization, PlannerInput
 
-from flowdrive_planner.nuplan.maps import MapConverter
-from flowdrive_planner.nuplan.route import RouteCorrectionConfig, RouteCorrector
+from flowdrive_planner.nuplan.simulation.maps import MapConverter
+from flowdrive_planner.nuplan.simulation.route import RouteCorrectionConfig, RouteCorrector
 from flowdrive_planner.scene import (
     AgentTracks,
     AgentType,

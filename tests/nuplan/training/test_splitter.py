@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("nuplan")
 
-from flowdrive_planner.nuplan.splitter import FractionSplitter
+from flowdrive_planner.nuplan.training.splitter import FractionSplitter
 
 
 @dataclass(frozen=True)

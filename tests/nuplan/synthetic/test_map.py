@@ -12,9 +12,9 @@ from nuplan.common.actor_state.state_representation import Point2D
 from nuplan.common.maps.abstract_map import AbstractMap
 from nuplan.common.maps.maps_datatypes import SemanticMapLayer
 
-from flowdrive_planner.nuplan.maps import MapConverter
-from flowdrive_planner.nuplan.synthetic import synthetic_world
-from flowdrive_planner.nuplan.synthetic_map import SyntheticLaneConnector, SyntheticMap
+from flowdrive_planner.nuplan.simulation.maps import MapConverter
+from flowdrive_planner.nuplan.synthetic.map import SyntheticLaneConnector, SyntheticMap
+from flowdrive_planner.nuplan.synthetic.scenario import synthetic_world
 from flowdrive_planner.state_index import StateIndex
 
 SEED, TYPE = 1_000_010_000, "starting_left_turn"  # a signalised junction of the synthetic-val suite
@@ -124,7 +124,7 @@ def test_baseline_paths_answer_nearest_queries_and_bad_ids_fail_by_name(world) -
 def test_map_objects_keep_the_devkit_split_between_properties_and_methods() -> None:
     from nuplan.common.maps import abstract_map_objects as devkit
 
-    from flowdrive_planner.nuplan import synthetic_map_objects as ours
+    from flowdrive_planner.nuplan.synthetic import map_objects as ours
 
     pairs = [
         (ours.SyntheticLane, devkit.Lane),
@@ -139,7 +139,7 @@ def test_map_objects_keep_the_devkit_split_between_properties_and_methods() -> N
 
 
 def test_the_map_factory_rebuilds_a_map_from_its_name(world) -> None:  # type: ignore[no-untyped-def]
-    from flowdrive_planner.nuplan.synthetic_builder import SyntheticMapFactory
+    from flowdrive_planner.nuplan.synthetic.scenario_builder import SyntheticMapFactory
 
     _, devkit_map = world
     assert SyntheticMapFactory().build_map_from_name(devkit_map.map_name) is devkit_map  # cached per process

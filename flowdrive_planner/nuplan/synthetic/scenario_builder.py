@@ -12,7 +12,7 @@ from nuplan.planning.scenario_builder.abstract_scenario_builder import AbstractS
 from nuplan.planning.scenario_builder.scenario_filter import ScenarioFilter
 from nuplan.planning.utils.multithreading.worker_pool import WorkerPool
 
-from flowdrive_planner.nuplan.synthetic import MAP_PREFIX, SyntheticScenario, synthetic_world
+from flowdrive_planner.nuplan.synthetic.scenario import MAP_PREFIX, SyntheticScenario, synthetic_world
 from flowdrive_planner.world.simulation.suite import load_suite
 
 __all__ = ["SyntheticMapFactory", "SyntheticScenarioBuilder"]
