@@ -16,13 +16,16 @@ EMA callback ran (:func:`read_lightning_checkpoint`). Nothing here imports the d
 :func:`sanitize_lightning_checkpoint` (run by ``SafeCheckpointCallback`` when the checkpoint is written) replaces
 them with plain values. Lightning 1.x calls callbacks before it adds the hyper-parameters and keys callback states by
 class, so its checkpoints stay unsafe; :func:`convert_lightning_checkpoint` turns one into a plain FlowDrive
-checkpoint when the file is trusted.
+checkpoint when the file is trusted. Such a file may name our classes at the modules they had before the adapters
+were split by concern (``flowdrive_planner.nuplan.flow_objective``, ...); the trusted load finds them where they are
+now.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import pickle
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, MutableMapping, Optional, Tuple, Union
 
@@ -55,6 +58,29 @@ NET_PREFIX = "net."  # FlowDriveModel.net
 _EXTRA_STATE_SUFFIX = "_extra_state"  # torch's state_dict key of a module's get_extra_state()
 _PLAIN = (str, int, float, bool, type(None), torch.Tensor, torch.Size, torch.dtype, torch.device)
 _DROPPED = object()
+# Modules of the classes a run_training checkpoint may pickle, before the adapters were split by concern -> now.
+_MOVED_MODULES = {
+    f"flowdrive_planner.nuplan.{name}": f"flowdrive_planner.nuplan.{package}.{name}"
+    for package, names in (
+        ("training", ("model_wrapper", "flow_objective", "ema_callback", "safe_checkpoint_callback", "splitter")),
+        ("simulation", ("lightning_checkpoint",)),
+    )
+    for name in names
+}
+
+
+class _MovedModulesUnpickler(pickle.Unpickler):
+    """A full unpickler that finds classes pickled under :data:`_MOVED_MODULES` at their current module."""
+
+    def find_class(self, module_name: str, name: str) -> Any:
+        return super().find_class(_MOVED_MODULES.get(module_name, module_name), name)
+
+
+class _MovedModulesPickle:
+    """The ``pickle_module`` of a trusted ``torch.load``: :mod:`pickle` with :class:`_MovedModulesUnpickler`."""
+
+    Unpickler = _MovedModulesUnpickler
+    load = staticmethod(pickle.load)
 
 
 def model_extra_state(net: FlowDriveNet, ema: Optional[EMA] = None) -> Dict[str, Any]:
@@ -105,7 +131,7 @@ def _load(path: Path, map_location: Any, trusted: bool) -> Any:
         detail = (named or lines or [type(error).__name__])[0]
         if trusted:
             LOG.warning("%s: not loadable with weights_only=True (%s); loading it as a trusted pickle", path, detail)
-            return torch.load(path, map_location=map_location, weights_only=False)
+            return torch.load(path, map_location=map_location, weights_only=False, pickle_module=_MovedModulesPickle)
         raise CheckpointError(
             f"Lightning checkpoint {str(path)!r}: torch.load(weights_only=True) refused it ({detail}). Checkpoints "
             "written by Lightning 2.x with the SafeCheckpointCallback (config/training/training_flow_drive_model.yaml) "
