@@ -10,7 +10,18 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from flowdrive_planner.features import FeatureConfig, FeatureNormalizer, FlowDriveFeatures, build_features
+from flowdrive_planner.features import (
+    LANE_KEYS,
+    NEIGHBOR_KEYS,
+    STATIC_KEYS,
+    FeatureConfig,
+    FeatureNormalizer,
+    FlowDriveFeatures,
+    build_features,
+    lane_arrays,
+    neighbor_arrays,
+    static_arrays,
+)
 from flowdrive_planner.scene import MapView, Scene, StaticObjects
 
 SHAPES = {
@@ -138,11 +149,27 @@ def test_custom_sizes(kit: SimpleNamespace) -> None:
     assert tuple(features.lanes.shape) == (3, 7, 12) and tuple(features.route_lanes.shape) == (1, 7, 12)
 
 
+def test_the_three_key_groups_partition_the_features_and_build_them(kit: SimpleNamespace) -> None:
+    assert sorted(NEIGHBOR_KEYS + STATIC_KEYS + LANE_KEYS) == sorted(SHAPES)
+    config = FeatureConfig(num_lanes=20, num_route_lanes=6)
+    scene = kit.random_world(4)
+    features = build_features(scene, config)
+    for group, keys in ((neighbor_arrays, NEIGHBOR_KEYS), (static_arrays, STATIC_KEYS), (lane_arrays, LANE_KEYS)):
+        arrays = group(scene, config)
+        assert tuple(arrays) == keys
+        for name, value in arrays.items():
+            assert isinstance(value, np.ndarray)
+            torch.testing.assert_close(torch.from_numpy(value), getattr(features, name), rtol=0, atol=0)
+
+
 def test_bad_arguments_name_the_field(kit: SimpleNamespace) -> None:
     with pytest.raises(ValueError, match="scene"):
         build_features("not a scene")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="config"):
         build_features(Scene(kit.ego_at((0.0, 0.0, 0.0))), {"num_agents": 3})  # type: ignore[arg-type]
+    for group in (neighbor_arrays, static_arrays, lane_arrays):
+        with pytest.raises(ValueError, match=f"{group.__name__}: scene: expected a Scene"):
+            group("not a scene")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(
