@@ -2,6 +2,11 @@
 # devkit's run_training (`+training=training_flow_drive_model`, or `model=flow_drive_model` in an experiment of your
 # own) and its ml_planner. Search path: hydra.searchpath=[pkg://flowdrive_planner.config, ...] (docs/nuplan.md).
 # Override as model.<key>=<value>, e.g. model.network.hidden_dim=96. Units in the comments.
+# Its feature builders (flowdrive_planner.feature_builders, built from `features` and `conversion` below, one scene
+# conversion shared by the three): flow_drive_neighbor_agents (NeighborAgentsFeatureBuilder: ego_current_state,
+# neighbor_agents_past), flow_drive_static_objects (StaticObjectsFeatureBuilder: static_objects), flow_drive_lanes
+# (LanesFeatureBuilder: lanes, route_lanes and their side arrays). Target builder: the devkit's
+# EgoTrajectoryTargetBuilder (trajectory).
 _target_: flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel
 _convert_: all
 
@@ -37,7 +42,7 @@ network:                           # flowdrive_planner.model.ModelConfig (defaul
   cross_attention_residual: false  # opt-in deviation: residual around the decoder cross-attention
   first_token_always_valid: false  # true: the official quirk (first neighbour slot always counts as valid)
 
-features:                          # flowdrive_planner.features.FeatureConfig of the feature builder (released layout)
+features:                          # flowdrive_planner.features.FeatureConfig of the feature builders (released layout)
   num_agents: ${model.network.num_agents}        # [rows] neighbours kept, nearest first
   history_frames: ${model.network.history}       # [frames] per neighbour, current included
   num_static: ${model.network.num_static}        # [rows] static objects kept, nearest first

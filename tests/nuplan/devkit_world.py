@@ -14,7 +14,7 @@ The road (``road_lanes``): three blocks along +x, two lanes each (lane 0 at y in
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 from nuplan.common.actor_state.agent import Agent
@@ -334,3 +334,18 @@ def simulation_input(scenario: MockAbstractScenario) -> Tuple[PlannerInput, Plan
         scenario.get_route_roadblock_ids(), scenario.get_mission_goal(), scenario.map_api
     )
     return PlannerInput(iteration, buffer, lights), initialization
+
+
+def simulation_steps(scenario: Any, count: int) -> Iterator[Tuple[PlannerInput, PlannerInitialization]]:
+    """``count`` log-replay steps of ``scenario`` as nuPlan's ``Simulation`` feeds a planner: one initialization, one
+    history buffer that each step appends the iteration's ego state and objects to, a new ``PlannerInput`` per step
+    with the iteration's lights. Step 0 equals :func:`simulation_input`."""
+    buffer = SimulationHistoryBuffer.initialize_from_scenario(22, scenario, DetectionsTracks)
+    initialization = PlannerInitialization(
+        scenario.get_route_roadblock_ids(), scenario.get_mission_goal(), scenario.map_api
+    )
+    for index in range(count):
+        buffer.append(scenario.get_ego_state_at_iteration(index), scenario.get_tracked_objects_at_iteration(index))
+        iteration = SimulationIteration(scenario.get_time_point(index), index)
+        lights = list(scenario.get_traffic_light_status_at_iteration(index))
+        yield PlannerInput(iteration, buffer, lights), initialization

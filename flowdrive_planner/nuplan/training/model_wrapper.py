@@ -1,10 +1,11 @@
 """:class:`FlowDriveModel`: the FlowDrive network as a devkit ``TorchModuleWrapper`` (``model=flow_drive_model``).
 
 For the devkit's ``run_training`` (``LightningModuleWrapper``, unchanged) and its ``ml_planner``. Inputs are the
-one :class:`FlowDriveFeatureBuilder` feature (``flow_drive_features``); the target is the devkit's
-``EgoTrajectoryTargetBuilder`` ``trajectory``: 40 poses (x [m], y [m], heading [rad]) at 0.1 s ... 4.0 s in the
-ego rear-axle frame of the current state, the frame of our features and of the official training's
-``ego_agent_future``.
+features of the three builders of :mod:`flowdrive_planner.feature_builders` (``flow_drive_neighbor_agents``,
+``flow_drive_static_objects``, ``flow_drive_lanes``, sharing one scene conversion), assembled into the network input;
+the target is the devkit's ``EgoTrajectoryTargetBuilder`` ``trajectory``: 40 poses (x [m], y [m], heading [rad]) at
+0.1 s ... 4.0 s in the ego rear-axle frame of the current state, the frame of our features and of the official
+training's ``ego_agent_future``.
 
 **Why the forward pass returns the network instead of a loss input.** The devkit calls ``predictions =
 model(features)`` and then ``objective.compute(predictions, targets, scenarios)``: the forward pass never sees the
@@ -44,8 +45,11 @@ from nuplan.planning.training.preprocessing.target_builders.ego_trajectory_targe
     EgoTrajectoryTargetBuilder,
 )
 
-from flowdrive_planner.feature_builders.flow_drive_feature import FlowDriveModelFeature
-from flowdrive_planner.feature_builders.flow_drive_feature_builder import FlowDriveFeatureBuilder
+from flowdrive_planner.feature_builders.network_input import (
+    FEATURE_NAMES,
+    assemble_features,
+    flow_drive_feature_builders,
+)
 from flowdrive_planner.features import FeatureConfig, FlowDriveFeatures
 from flowdrive_planner.flow import ScheduleName, sample_candidates
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, SceneContext
@@ -53,9 +57,8 @@ from flowdrive_planner.model.ema import EMA
 from flowdrive_planner.nuplan.simulation.lightning_checkpoint import model_extra_state, parse_model_extra_state
 from flowdrive_planner.planning.candidates import SamplingConfig, decode_candidates
 
-__all__ = ["FEATURE_KEY", "FLOW_INPUT_KEY", "TRAJECTORY_KEY", "FlowDriveFlowInput", "FlowDriveModel"]
+__all__ = ["FEATURE_NAMES", "FLOW_INPUT_KEY", "TRAJECTORY_KEY", "FlowDriveFlowInput", "FlowDriveModel"]
 
-FEATURE_KEY = FlowDriveFeatureBuilder.get_feature_unique_name()  # "flow_drive_features"
 TRAJECTORY_KEY = EgoTrajectoryTargetBuilder.get_feature_unique_name()  # "trajectory"
 FLOW_INPUT_KEY = "flow_drive_flow_input"
 _STEP_S = 0.1  # [s] between target poses (the features' and the network's 10 Hz)
@@ -116,7 +119,7 @@ def _check_layout(config: ModelConfig, features: FeatureConfig) -> None:
         if getattr(config, net) != getattr(features, feature)
     ]
     if wrong:
-        raise ValueError(f"FlowDriveModel: the network and the feature builder expect different layouts: {wrong}")
+        raise ValueError(f"FlowDriveModel: the network and the feature builders expect different layouts: {wrong}")
 
 
 def _check_sampling(sampling: TrajectorySampling, config: ModelConfig) -> None:
@@ -135,9 +138,9 @@ class FlowDriveModel(TorchModuleWrapper):
         future_trajectory_sampling: the target and output poses (default: 40 poses at 0.1 s, the network's
             horizon; anything else is an error).
         network: :class:`ModelConfig` fields (None or missing fields: the official network).
-        features: :class:`FeatureConfig` fields of the feature builder (its layout must match ``network``).
-        conversion: :class:`~flowdrive_planner.nuplan.simulation.convert.ConversionConfig` fields of the feature
-            builder.
+        features: :class:`FeatureConfig` fields of the three feature builders (the layout must match ``network``).
+        conversion: :class:`~flowdrive_planner.nuplan.simulation.convert.ConversionConfig` fields of their scene
+            conversion.
         sampling_steps: Euler steps of the eval-mode sample.
         sampling_schedule: ``uniform`` or ``official`` (see :mod:`flowdrive_planner.flow.schedule`).
         sampling_seed: noise seed of the eval-mode sample (every call draws the same noise for a given batch size).
@@ -158,8 +161,8 @@ class FlowDriveModel(TorchModuleWrapper):
         sample_in_training: bool = False,
     ) -> None:
         config = ModelConfig.from_dict(dict(network or {}))
-        builder = FlowDriveFeatureBuilder(features=features, conversion=conversion)
-        _check_layout(config, builder.feature_config)
+        builders = flow_drive_feature_builders(features=features, conversion=conversion)
+        _check_layout(config, builders[0].feature_config)
         if future_trajectory_sampling is None:
             future_trajectory_sampling = TrajectorySampling(num_poses=config.horizon, interval_length=_STEP_S)
         _check_sampling(future_trajectory_sampling, config)
@@ -168,7 +171,7 @@ class FlowDriveModel(TorchModuleWrapper):
             raise ValueError(f"FlowDriveModel.sampling_seed: expected an int, got {sampling_seed!r}")
         super().__init__(
             future_trajectory_sampling=future_trajectory_sampling,
-            feature_builders=[builder],
+            feature_builders=list(builders),
             target_builders=[EgoTrajectoryTargetBuilder(future_trajectory_sampling)],
         )
         self.net = FlowDriveNet(config)
@@ -221,14 +224,12 @@ class FlowDriveModel(TorchModuleWrapper):
 
     # ----------------------------------------------------------------------------------------------------------------
     def _batch(self, features: FeaturesType) -> FlowDriveFeatures:
-        feature = features.get(FEATURE_KEY) if isinstance(features, Mapping) else None
-        if not isinstance(feature, FlowDriveModelFeature):
-            found = sorted(features) if isinstance(features, Mapping) else type(features).__name__
-            raise ValueError(
-                f"FlowDriveModel.forward: expected a {FlowDriveModelFeature.__name__} under "
-                f"{FEATURE_KEY!r}, got {found}"
-            )
-        return feature.to_features().batched()
+        if not isinstance(features, Mapping):
+            raise ValueError(f"FlowDriveModel.forward: expected a feature dict, got {type(features).__name__}")
+        try:
+            return assemble_features(features).batched()
+        except ValueError as error:
+            raise ValueError(f"FlowDriveModel.forward: {error}") from error
 
     def sample(self, context: SceneContext) -> torch.Tensor:
         """One Euler sample per scene of ``context``: ego-frame poses ``[B, T, 3]`` (x [m], y [m], heading [rad])."""

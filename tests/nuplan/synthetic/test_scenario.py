@@ -12,8 +12,7 @@ pytest.importorskip("nuplan")
 
 import nuplan.planning.script as devkit_script
 import torch
-from flowdrive_planner.feature_builders.flow_drive_feature import FEATURE_KEYS
-from flowdrive_planner.feature_builders.flow_drive_feature_builder import FlowDriveFeatureBuilder
+from flowdrive_planner.feature_builders.network_input import assemble_features, flow_drive_feature_builders
 from hydra import compose, initialize_config_dir
 from nuplan.common.actor_state.tracked_objects_types import TrackedObjectType
 from nuplan.planning.scenario_builder.scenario_filter import ScenarioFilter
@@ -133,15 +132,17 @@ def test_scenario_scene_matches_the_embedded_world(scenario: SyntheticScenario) 
 
 
 def test_scenario_and_simulation_features_of_one_frame_are_equal(scenario: SyntheticScenario) -> None:
-    builder = FlowDriveFeatureBuilder()
-    from_scenario = builder.get_features_from_scenario(scenario)
+    builders = flow_drive_feature_builders()
+    from_scenario = assemble_features(
+        {b.get_feature_unique_name(): b.get_features_from_scenario(scenario) for b in builders}
+    )
     current_input, initialization = simulation_input(scenario)  # type: ignore[arg-type]
-    from_simulation = builder.get_features_from_simulation(current_input, initialization)
-    for key in FEATURE_KEYS:
-        torch.testing.assert_close(
-            torch.as_tensor(from_scenario.data[key]), torch.as_tensor(from_simulation.data[key]), rtol=0, atol=0
-        )
-    features = from_scenario.to_features()
+    from_simulation = assemble_features(
+        {b.get_feature_unique_name(): b.get_features_from_simulation(current_input, initialization) for b in builders}
+    )
+    for key, value in from_scenario.as_dict().items():
+        torch.testing.assert_close(value, getattr(from_simulation, key), rtol=0, atol=0)
+    features = from_scenario
     assert int(features.lanes_is_route.sum()) > 0
     assert int((features.neighbor_agents_past.abs().sum((-1, -2)) > 0).sum()) > 0
 

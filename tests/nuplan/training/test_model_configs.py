@@ -49,7 +49,8 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     model = build_torch_module_wrapper(cfg.model)
     assert isinstance(model, FlowDriveModel)
     assert model.net.config.hidden_dim == 32 and model.net.config.num_agents == 8
-    assert model.get_list_of_required_feature()[0].feature_config.num_agents == 8  # linked by interpolation
+    builders = model.get_list_of_required_feature()
+    assert len(builders) == 3 and all(b.feature_config.num_agents == 8 for b in builders)  # linked by interpolation
     assert model.future_trajectory_sampling.num_poses == 40
     assert math.isclose(model.future_trajectory_sampling.time_horizon, 4.0)
     objectives = build_objectives(cfg)

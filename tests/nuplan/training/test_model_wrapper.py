@@ -1,5 +1,6 @@
-"""The run_training model wrapper: the flow loss through the devkit's interfaces, eval-mode trajectories, EMA,
-Lightning checkpoints for the planner (the configs: test_model_configs.py)."""
+"""The run_training model wrapper: the three features through the devkit's feature cache, the flow loss through the
+devkit's interfaces, eval-mode trajectories, EMA, Lightning checkpoints for the planner (the configs:
+test_model_configs.py)."""
 
 from __future__ import annotations
 
@@ -15,8 +16,12 @@ pytest.importorskip("nuplan")
 
 import pytorch_lightning as pl
 import torch
-from flowdrive_planner.feature_builders.flow_drive_feature import FlowDriveModelFeature
+from flowdrive_planner.feature_builders.network_input import FEATURE_NAMES, assemble_features
+from flowdrive_planner.feature_builders.scene_feature_builder import SceneFeatureBuilder
+from nuplan.planning.training.data_loader.scenario_dataset import ScenarioDataset
 from nuplan.planning.training.modeling.lightning_module_wrapper import LightningModuleWrapper
+from nuplan.planning.training.preprocessing.feature_collate import FeatureCollate
+from nuplan.planning.training.preprocessing.feature_preprocessor import FeaturePreprocessor
 from nuplan.planning.training.preprocessing.features.trajectory import Trajectory
 from omegaconf import OmegaConf
 from torch.utils.data import DataLoader
@@ -31,7 +36,7 @@ from flowdrive_planner.nuplan.simulation.lightning_checkpoint import (
 from flowdrive_planner.nuplan.simulation.planner import clear_network_cache, load_network
 from flowdrive_planner.nuplan.training.ema_callback import FlowDriveEMACallback
 from flowdrive_planner.nuplan.training.flow_objective import FlowMatchingObjective
-from flowdrive_planner.nuplan.training.model_wrapper import FEATURE_KEY, FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveModel
+from flowdrive_planner.nuplan.training.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveModel
 from flowdrive_planner.nuplan.training.safe_checkpoint_callback import SafeCheckpointCallback
 from flowdrive_planner.planning.candidates import decode_candidates
 from flowdrive_planner.training.augmentation import AugmentationConfig
@@ -69,20 +74,29 @@ def _model(seed: int = 0, **kwargs: Any) -> FlowDriveModel:
         return FlowDriveModel(network=SMALL, **kwargs)
 
 
+def _dataset(model: FlowDriveModel, scenarios: List[Any], cache: Path) -> ScenarioDataset:
+    """The devkit's training dataset over ``scenarios`` with the model's builders and a feature cache at ``cache``
+    (what ``run_training`` builds: ``py_func=cache`` fills the cache, ``py_func=train`` reads it)."""
+    preprocessor = FeaturePreprocessor(
+        cache_path=str(cache),
+        force_feature_computation=False,
+        feature_builders=model.get_list_of_required_feature(),
+        target_builders=model.get_list_of_computed_target(),
+    )
+    return ScenarioDataset(scenarios, preprocessor)
+
+
 @pytest.fixture(scope="module")
-def batch() -> Batch:
-    """Three devkit scenarios through the model's own feature and target builders, collated like the devkit."""
+def batch(tmp_path_factory: pytest.TempPathFactory) -> Batch:
+    """Three devkit scenarios through the model's own three feature builders and target builder, cached, read
+    back from the cache and collated like the devkit's training data loader."""
     model = _model()
-    feature_builder = model.get_list_of_required_feature()[0]
-    target_builder = model.get_list_of_computed_target()[0]
     scenarios = [RoadScenario(start_x=x) for x in (-10.0, 0.0, 10.0)]
-    features = [feature_builder.get_features_from_scenario(s).to_feature_tensor() for s in scenarios]
-    targets = [target_builder.get_targets(s).to_feature_tensor() for s in scenarios]
-    return (
-        {FEATURE_KEY: FlowDriveModelFeature.collate(features)},
-        {TRAJECTORY_KEY: Trajectory.collate(targets)},
-        scenarios,
-    )  # type: ignore[arg-type]
+    cache = tmp_path_factory.mktemp("feature_cache")
+    filled = [_dataset(model, scenarios, cache)[index] for index in range(len(scenarios))]  # py_func=cache
+    assert len(filled) == len(scenarios)
+    dataset = _dataset(model, scenarios, cache)  # py_func=train: read from the cache
+    return FeatureCollate()([dataset[index] for index in range(len(scenarios))])  # type: ignore[return-value]
 
 
 def _future(batch: Batch) -> torch.Tensor:
@@ -96,6 +110,41 @@ def _copy(generator: torch.Generator) -> torch.Generator:
 
 
 # --------------------------------------------------------------------------------------------------------------------
+def test_the_model_lists_the_three_builders_and_trains_from_their_cache(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    model = _model()
+    builders = model.get_list_of_required_feature()
+    assert [b.get_feature_unique_name() for b in builders] == list(FEATURE_NAMES)
+    assert all(b.scenes is builders[0].scenes for b in builders)  # one scene conversion per scenario
+    scenarios = [RoadScenario(start_x=x) for x in (-10.0, 0.0, 10.0)]
+    computed = [_dataset(model, scenarios, tmp_path)[index] for index in range(3)]  # py_func=cache
+    for scenario in scenarios:
+        folder = tmp_path / scenario.log_name / scenario.scenario_type / scenario.token
+        assert sorted(p.name for p in folder.iterdir()) == sorted(f"{n}.gz" for n in (*FEATURE_NAMES, TRAJECTORY_KEY))
+
+    def refuse(*args: object) -> None:
+        raise AssertionError("the features must come from the cache")
+
+    monkeypatch.setattr(SceneFeatureBuilder, "get_features_from_scenario", refuse)
+    loaded = [_dataset(model, scenarios, tmp_path)[index] for index in range(3)]  # py_func=train
+    for (features, _, _), (cached, _, _) in zip(computed, loaded):
+        assert sorted(cached) == sorted(FEATURE_NAMES)
+        for name in FEATURE_NAMES:
+            for key, value in features[name].data.items():
+                torch.testing.assert_close(cached[name].data[key], value, rtol=0, atol=0)
+    features, targets, batch_scenarios = FeatureCollate()(loaded)
+    assert assemble_features(features).batch_size == 3
+    objective = FlowMatchingObjective({})
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    before = [p.detach().clone() for p in model.parameters()]
+    loss = objective.compute(model.train()(features), targets, batch_scenarios)
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    assert torch.isfinite(loss) and any(not torch.equal(a, b) for a, b in zip(before, model.parameters()))
+
+
 def test_training_forward_and_objective_give_our_trainers_loss(batch: Batch) -> None:
     model = _model().train()
     objective = FlowMatchingObjective({}, seed=3)
@@ -103,7 +152,7 @@ def test_training_forward_and_objective_give_our_trainers_loss(batch: Batch) -> 
     assert set(predictions) == {FLOW_INPUT_KEY}  # training mode: no computation, no trajectory
     # the reference: our trainer's own loss code (Trainer.loss) on the same raw batch with the same stream
     reference_generator = _copy(objective.training_generator())
-    features = batch[0][FEATURE_KEY].to_features()
+    features = assemble_features(batch[0])
     config = types.SimpleNamespace(augmentation=AugmentationConfig(), loop=types.SimpleNamespace(time_sampling="grid"))
     trainer_stub = types.SimpleNamespace(
         device=torch.device("cpu"), net=model.net, model=model.net, generator=reference_generator, config=config
@@ -186,7 +235,7 @@ def test_eval_forward_returns_one_euler_sample_as_a_devkit_trajectory(batch: Bat
         assert tuple(trajectory.data.shape) == (3, 40, 3) and bool(torch.isfinite(trajectory.data).all())
         torch.testing.assert_close(trajectory.data, again[TRAJECTORY_KEY].data, rtol=0, atol=0)
         # by hand: noise from the seed, 4 uniform Euler steps, decoded to (x, y, heading)
-        context = model.net.encode(batch[0][FEATURE_KEY].to_features())
+        context = model.net.encode(assemble_features(batch[0]))
         x = torch.randn(3, 1, 40, 4, generator=torch.Generator().manual_seed(7)).reshape(3, 40, 4)
         for i in range(4):
             x = x + 0.25 * model.net.velocity(x, torch.full((3,), i / 4), context)
@@ -250,7 +299,7 @@ def _lightning_module(model: FlowDriveModel) -> LightningModuleWrapper:
 
 
 def _outputs(net: Any, batch: Batch) -> torch.Tensor:
-    features = batch[0][FEATURE_KEY].to_features()
+    features = assemble_features(batch[0])
     x_t = torch.randn(3, 40, 4, generator=torch.Generator().manual_seed(5))
     with torch.no_grad():
         return net(features, x_t, torch.tensor([0.1, 0.5, 0.9]))
