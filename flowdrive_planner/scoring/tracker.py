@@ -231,8 +231,8 @@ def simulate(
         curvatures[:, : reference_index - step] = profiles.curvature[:, step:reference_index]
 
         lever = horizon * dt  # velocity after holding the acceleration over the horizon: v + lever * a
-        accel = -1.0 / (lever * config.q_longitudinal * lever + config.r_longitudinal) * lever
-        accel = accel * config.q_longitudinal * (velocity - reference_velocity)
+        gain = -1.0 / (lever * config.q_longitudinal * lever + config.r_longitudinal) * lever
+        accel = gain * config.q_longitudinal * (velocity - reference_velocity)
         horizon_velocity = _integrate(velocity, np.repeat(accel[:, None], horizon, axis=1), dt)[:, :horizon]
         steering_rate = _lateral_command(lateral_state, horizon_velocity, curvatures, dt, wheel_base, config)
         stopping = (reference_velocity <= config.stopping_velocity) & (velocity <= config.stopping_velocity)

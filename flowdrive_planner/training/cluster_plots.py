@@ -95,7 +95,7 @@ def plot_strategy_counts(path: PathLike, counts: Mapping[str, np.ndarray]) -> Pa
     k = len(counts[names[0]])
     order = np.argsort(-np.asarray(counts[names[0]]), kind="stable")  # by the first strategy's count
     figure = Figure(figsize=(max(6.0, 0.55 * k), 3.6), layout="constrained")
-    axis = figure.subplots()
+    axis = figure.add_subplot()  # one Axes (typed as such by every matplotlib, unlike subplots())
     width = 0.8 / len(names)
     positions = np.arange(k)
     for i, name in enumerate(names):

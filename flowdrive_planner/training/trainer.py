@@ -23,7 +23,7 @@ import time
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional
+from typing import Any, Dict, Iterator, List, Optional, cast
 
 import numpy as np
 import torch
@@ -32,6 +32,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from flowdrive_planner.flow.loss import flow_matching_terms
+from flowdrive_planner.flow.path import TimeSampling
 from flowdrive_planner.model.checkpoint import read_checkpoint, save_checkpoint
 from flowdrive_planner.model.ema import EMA
 from flowdrive_planner.model.net import FlowDriveNet
@@ -231,9 +232,9 @@ class Trainer:
             augmented.features,
             x_data,
             self.generator,
-            self.config.loop.time_sampling,
+            cast(TimeSampling, self.config.loop.time_sampling),  # LoopConfig checks it is one of the two
             self.net.config.time_scale,
-        )  # type: ignore[arg-type]
+        )
         return terms.loss
 
     def train_step(self) -> Dict[str, float]:

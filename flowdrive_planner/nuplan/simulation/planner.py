@@ -22,7 +22,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Tuple, Type
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Type, cast
 
 import numpy as np
 import torch
@@ -87,7 +87,7 @@ def load_network(
         key = (f"<random:{random_weights_seed}>", "random", str(device), 0.0)
         if key not in _NETWORKS:
             with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(int(random_weights_seed))
+                torch.manual_seed(int(cast(int, random_weights_seed)))  # not None: else the embedded path
                 net = FlowDriveNet(ModelConfig())
             _NETWORKS[key] = net.to(device).eval()
         return _NETWORKS[key]

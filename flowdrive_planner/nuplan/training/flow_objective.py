@@ -34,6 +34,7 @@ from nuplan.planning.training.modeling.types import FeaturesType, ScenarioListTy
 from nuplan.planning.training.preprocessing.features.trajectory import Trajectory
 
 from flowdrive_planner.flow.loss import FlowMatchingTerms, flow_matching_terms
+from flowdrive_planner.flow.path import TimeSampling
 from flowdrive_planner.nuplan.training.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveFlowInput
 from flowdrive_planner.training.augmentation import AugmentationConfig, augment
 from flowdrive_planner.training.distributed import DistInfo
@@ -79,7 +80,7 @@ class FlowMatchingObjective(AbstractObjective):
         self._augmentation = AugmentationConfig(**values)
         self._weights = {str(k): float(v) for k, v in dict(scenario_type_loss_weighting or {}).items()}
         self._weight = float(weight)
-        self._time_sampling = time_sampling
+        self._time_sampling = cast(TimeSampling, time_sampling)  # checked above
         self._seed = int(seed)
         self._generator: Optional[torch.Generator] = None
 
@@ -161,7 +162,7 @@ class FlowMatchingObjective(AbstractObjective):
             context,
             x_data,
             generator,
-            self._time_sampling,  # type: ignore[arg-type]
+            self._time_sampling,
             net.config.time_scale,
             noise,
             t,
