@@ -39,7 +39,7 @@ _NONE = type(None)
 _HINTS: Dict[type, Dict[str, Any]] = {}
 
 
-def _describe(value: object) -> str:
+def _value_text(value: object) -> str:
     """``value`` for an error message: its repr (shortened) and its type."""
     text = repr(value)
     if len(text) > 80:
@@ -63,7 +63,7 @@ def _fail(path: str, hint: Any, value: object) -> ValueError:
     hint_text = ""
     if isinstance(value, str) and "${" in value:
         hint_text = "; an unresolved interpolation: convert with OmegaConf.to_container(node, resolve=True)"
-    return ValueError(f"{path}: expected {_type_name(hint)}, got {_describe(value)}{hint_text}")
+    return ValueError(f"{path}: expected {_type_name(hint)}, got {_value_text(value)}{hint_text}")
 
 
 def _convert(path: str, hint: Any, value: Any) -> Any:
@@ -86,7 +86,7 @@ def _convert(path: str, hint: Any, value: Any) -> Any:
     if origin is typing.Literal:
         if any(type(value) is type(literal) and value == literal for literal in args):
             return value
-        raise ValueError(f"{path}: expected one of {list(args)}, got {_describe(value)}")
+        raise ValueError(f"{path}: expected one of {list(args)}, got {_value_text(value)}")
     if origin in (tuple, list):
         if isinstance(value, (str, bytes)) or not isinstance(value, collections.abc.Sequence):  # also a ListConfig
             raise _fail(path, hint, value)
@@ -109,7 +109,7 @@ def _convert(path: str, hint: Any, value: Any) -> Any:
         if value is None:
             value = {}
         if not isinstance(value, Mapping):
-            raise ValueError(f"{path}: expected a mapping for {hint.__name__}, got {_describe(value)}")
+            raise ValueError(f"{path}: expected a mapping for {hint.__name__}, got {_value_text(value)}")
         return from_mapping(hint, value, path)
     if isinstance(hint, type) and issubclass(hint, enum.Enum):
         return _enum(path, hint, value)
@@ -143,7 +143,7 @@ def _enum(path: str, enum_type: Type[enum.Enum], value: Any) -> enum.Enum:
         except ValueError:
             pass
     names = list(enum_type.__members__)
-    raise ValueError(f"{path}: expected one of {names} ({enum_type.__name__}), got {_describe(value)}")
+    raise ValueError(f"{path}: expected one of {names} ({enum_type.__name__}), got {_value_text(value)}")
 
 
 def _field_types(config_type: type) -> Dict[str, Any]:
@@ -189,7 +189,7 @@ def from_mapping(config_type: Type[T], values: Mapping[str, Any], path: str = ""
         raise TypeError(f"from_mapping: expected a dataclass type, got {config_type!r}")
     path = path or config_type.__name__
     if not isinstance(values, Mapping):
-        raise ValueError(f"{path}: expected a mapping, got {_describe(values)}")
+        raise ValueError(f"{path}: expected a mapping, got {_value_text(values)}")
     fields = {item.name: item for item in dataclasses.fields(config_type) if item.init}
     unknown = sorted(str(key) for key in values if key not in fields)
     if unknown:
@@ -199,15 +199,15 @@ def from_mapping(config_type: Type[T], values: Mapping[str, Any], path: str = ""
     return config_type(**arguments)
 
 
-def _plain(value: Any) -> Any:
+def _plain_value(value: Any) -> Any:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return to_mapping(value)
     if isinstance(value, enum.Enum):
         return value.name
     if isinstance(value, Mapping):
-        return {key: _plain(item) for key, item in value.items()}
+        return {key: _plain_value(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
+        return [_plain_value(item) for item in value]
     return value
 
 
@@ -216,4 +216,4 @@ def to_mapping(config: Any) -> Dict[str, Any]:
     :func:`from_mapping` turns back into an equal instance."""
     if not (dataclasses.is_dataclass(config) and not isinstance(config, type)):
         raise TypeError(f"to_mapping: expected a dataclass instance, got {type(config).__name__}")
-    return {item.name: _plain(getattr(config, item.name)) for item in dataclasses.fields(config)}
+    return {item.name: _plain_value(getattr(config, item.name)) for item in dataclasses.fields(config)}

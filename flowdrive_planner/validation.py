@@ -38,7 +38,7 @@ __all__ = [
 V = TypeVar("V")
 
 
-def _describe(shape: Sequence[Optional[int]]) -> str:
+def _shape_text(shape: Sequence[Optional[int]]) -> str:
     return "[" + ", ".join("*" if size is None else str(size) for size in shape) + "]"
 
 
@@ -58,13 +58,13 @@ def check_array(
         array = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as error:
         raise ValueError(
-            f"{name}: expected an array of shape {_describe(shape)}, got {type(value).__name__}"
+            f"{name}: expected an array of shape {_shape_text(shape)}, got {type(value).__name__}"
         ) from error
     expected_rank = len(shape)
     if array.ndim != expected_rank or any(
         size is not None and size != actual for size, actual in zip(shape, array.shape)
     ):
-        raise ValueError(f"{name}: expected shape {_describe(shape)}, got {list(array.shape)}")
+        raise ValueError(f"{name}: expected shape {_shape_text(shape)}, got {list(array.shape)}")
     if finite:
         check_finite(name, array)
     return array

@@ -1,8 +1,13 @@
-# FlowDrive as a devkit TorchModuleWrapper (flowdrive_planner.nuplan.model_wrapper.FlowDriveModel) for the devkit's
-# run_training (`+training=training_flow_drive_model`, or `model=flow_drive_model` in an experiment of your own) and
-# its ml_planner. Search path: hydra.searchpath=[pkg://flowdrive_planner.config, ...] (docs/nuplan.md).
+# FlowDrive as a devkit TorchModuleWrapper (flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel) for the
+# devkit's run_training (`+training=training_flow_drive_model`, or `model=flow_drive_model` in an experiment of your
+# own) and its ml_planner. Search path: hydra.searchpath=[pkg://flowdrive_planner.config, ...] (docs/nuplan.md).
 # Override as model.<key>=<value>, e.g. model.network.hidden_dim=96. Units in the comments.
-_target_: flowdrive_planner.nuplan.model_wrapper.FlowDriveModel
+# Its feature builders (flowdrive_planner.feature_builders, built from `features` and `conversion` below, one scene
+# conversion shared by the three): flow_drive_neighbor_agents (NeighborAgentsFeatureBuilder: ego_current_state,
+# neighbor_agents_past), flow_drive_static_objects (StaticObjectsFeatureBuilder: static_objects), flow_drive_lanes
+# (LanesFeatureBuilder: lanes, route_lanes and their side arrays). Target builder: the devkit's
+# EgoTrajectoryTargetBuilder (trajectory).
+_target_: flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel
 _convert_: all
 
 # Target and output poses: the devkit's EgoTrajectoryTargetBuilder (ego rear-axle frame of the current state).
@@ -37,7 +42,7 @@ network:                           # flowdrive_planner.model.ModelConfig (defaul
   cross_attention_residual: false  # opt-in deviation: residual around the decoder cross-attention
   first_token_always_valid: false  # true: the official quirk (first neighbour slot always counts as valid)
 
-features:                          # flowdrive_planner.features.FeatureConfig of the feature builder (released layout)
+features:                          # flowdrive_planner.features.FeatureConfig of the feature builders (released layout)
   num_agents: ${model.network.num_agents}        # [rows] neighbours kept, nearest first
   history_frames: ${model.network.history}       # [frames] per neighbour, current included
   num_static: ${model.network.num_static}        # [rows] static objects kept, nearest first
@@ -51,7 +56,7 @@ features:                          # flowdrive_planner.features.FeatureConfig of
   min_speed_for_yaw_rate: 0.2      # [m/s] below this |vx| the yaw rate and steering angle are 0
   official_is_route: false         # true: the official lanes_is_route (only the first num_route_lanes route lanes)
 
-conversion:                        # devkit -> Scene (flowdrive_planner.nuplan.convert.ConversionConfig)
+conversion:                        # devkit -> Scene (flowdrive_planner.nuplan.simulation.convert.ConversionConfig)
   map_radius_m: 100.0              # [m] half-size of the map query window around the rear axle
   history_frames: ${model.network.history}  # [frames] ego / agent history, current included (2 s at 10 Hz)
   past_time_horizon_s: 2.0         # [s] history asked from a scenario (feature caching)

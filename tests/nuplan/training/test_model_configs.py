@@ -12,10 +12,10 @@ pytest.importorskip("nuplan")
 
 from omegaconf import OmegaConf
 
-from flowdrive_planner.nuplan.ema_callback import FlowDriveEMACallback
-from flowdrive_planner.nuplan.flow_objective import FlowMatchingObjective
-from flowdrive_planner.nuplan.model_wrapper import FlowDriveModel
-from flowdrive_planner.nuplan.safe_checkpoint_callback import SafeCheckpointCallback
+from flowdrive_planner.nuplan.training.ema_callback import FlowDriveEMACallback
+from flowdrive_planner.nuplan.training.flow_objective import FlowMatchingObjective
+from flowdrive_planner.nuplan.training.model_wrapper import FlowDriveModel
+from flowdrive_planner.nuplan.training.safe_checkpoint_callback import SafeCheckpointCallback
 from flowdrive_planner.training.augmentation import AugmentationConfig
 
 
@@ -28,7 +28,7 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     from nuplan.planning.script.builders.splitter_builder import build_splitter
     from nuplan.planning.script.builders.training_metrics_builder import build_training_metrics
 
-    from flowdrive_planner.nuplan.splitter import FractionSplitter
+    from flowdrive_planner.nuplan.training.splitter import FractionSplitter
 
     config_dir = str(Path(devkit_script.__file__).parent / "config" / "training")
     searchpath = (
@@ -49,7 +49,8 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     model = build_torch_module_wrapper(cfg.model)
     assert isinstance(model, FlowDriveModel)
     assert model.net.config.hidden_dim == 32 and model.net.config.num_agents == 8
-    assert model.get_list_of_required_feature()[0].feature_config.num_agents == 8  # linked by interpolation
+    builders = model.get_list_of_required_feature()
+    assert len(builders) == 3 and all(b.feature_config.num_agents == 8 for b in builders)  # linked by interpolation
     assert model.future_trajectory_sampling.num_poses == 40
     assert math.isclose(model.future_trajectory_sampling.time_horizon, 4.0)
     objectives = build_objectives(cfg)
@@ -61,5 +62,5 @@ def test_the_configs_compose_in_the_devkit_training_config_and_build() -> None:
     assert isinstance(callbacks[0], FlowDriveEMACallback) and isinstance(callbacks[1], SafeCheckpointCallback)
     assert "data_augmentation" not in cfg  # the objective augments
     # the model YAML lists every ModelConfig field with its default
-    node = OmegaConf.load(Path(__file__).resolve().parents[2] / "config" / "model" / "flow_drive_model.yaml")
+    node = OmegaConf.load(Path(__file__).resolve().parents[3] / "config" / "model" / "flow_drive_model.yaml")
     assert FlowDriveModel(network=OmegaConf.to_container(node.network)).net.num_parameters() == 5_533_316

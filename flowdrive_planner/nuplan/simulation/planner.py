@@ -1,9 +1,10 @@
 """:class:`FlowDrivePlanner`: the FlowDrive / FlowDrive* planning core as a nuPlan ``AbstractPlanner``.
 
 A thin adapter: each step converts the devkit input into a :class:`~flowdrive_planner.scene.Scene`
-(:class:`~flowdrive_planner.nuplan.convert.SceneConverter`), runs :class:`~flowdrive_planner.planning.FlowDriveCore`
-and returns its plan as an ``InterpolatedTrajectory`` of devkit ``EgoState`` objects that starts with the current
-state (41 states for the 4 s plan, 81 when extended to 8 s at constant velocity).
+(:class:`~flowdrive_planner.nuplan.simulation.convert.SceneConverter`), runs
+:class:`~flowdrive_planner.planning.FlowDriveCore` and returns its plan as an ``InterpolatedTrajectory`` of devkit
+``EgoState`` objects that starts with the current state (41 states for the 4 s plan, 81 when extended to 8 s at
+constant velocity).
 
 - The constructor stores paths and plain settings only (the devkit builds one planner per scenario and ships it to
   the workers with pickle); the network is loaded in :meth:`FlowDrivePlanner.initialize` and cached per process.
@@ -17,11 +18,10 @@ from __future__ import annotations
 import functools
 import logging
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Tuple, Type
+from typing import Any, Dict, List, Mapping, Optional, Type
 
 import numpy as np
 import torch
@@ -36,33 +36,28 @@ from nuplan.planning.simulation.trajectory.abstract_trajectory import AbstractTr
 from nuplan.planning.simulation.trajectory.interpolated_trajectory import InterpolatedTrajectory
 
 from flowdrive_planner.features import FeatureConfig, build_features
-from flowdrive_planner.model import FlowDriveNet, ModelConfig, import_official_checkpoint, load_checkpoint
-from flowdrive_planner.nuplan.convert import ConversionConfig, SceneConverter
-from flowdrive_planner.nuplan.lightning_checkpoint import read_lightning_checkpoint
-from flowdrive_planner.nuplan.trajectory import extend_constant_velocity, plan_to_ego_states
+from flowdrive_planner.model import FlowDriveNet
+from flowdrive_planner.model.loading import load_network
+from flowdrive_planner.nuplan.simulation.convert import ConversionConfig, SceneConverter
+from flowdrive_planner.nuplan.simulation.lightning_checkpoint import read_lightning_checkpoint
+from flowdrive_planner.nuplan.simulation.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.fallback import brake_plan
 from flowdrive_planner.planning.seeding import step_generator
 
-__all__ = ["FlowDrivePlanner", "FlowDrivePlannerReport", "clear_network_cache", "load_network"]
+__all__ = ["FlowDrivePlanner", "FlowDrivePlannerReport", "load_planner_network"]
 
 LOG = logging.getLogger(__name__)
 
 CHECKPOINT_FORMATS = ("flowdrive", "official", "lightning")
 
-# Networks loaded in this process, keyed by (source, format, device, file modification time); read-only use.
-_NETWORKS: Dict[Tuple[str, str, str, float], Any] = {}
 
-
-def clear_network_cache() -> None:
-    """Forget the networks loaded in this process."""
-    _NETWORKS.clear()
-
-
-def load_network(
+def load_planner_network(
     checkpoint_path: Optional[str], checkpoint_format: str, device: torch.device, random_weights_seed: Optional[int]
-) -> Any:
-    """The network of ``checkpoint_path`` on ``device`` (cached per process), in eval mode.
+) -> FlowDriveNet:
+    """The planner's network on ``device`` in eval mode, through the one loader of every planner
+    (:func:`~flowdrive_planner.model.loading.load_network`: cached per process, read-only use) with the devkit's own
+    ``lightning`` format added.
 
     With ``checkpoint_path`` None: the network shipped in the package (:mod:`flowdrive_planner.weights`, trained on
     the embedded world only), or with ``random_weights_seed`` set, a default-size network with random weights drawn
@@ -73,38 +68,25 @@ def load_network(
         FileNotFoundError: the path does not name a file (the message names it).
         CheckpointError: the file is not a checkpoint of ``checkpoint_format``.
     """
-    if checkpoint_path is None and random_weights_seed is None:
-        if checkpoint_format != "flowdrive":
-            raise ValueError(
-                f"FlowDrivePlanner: checkpoint_path is null but checkpoint_format is "
-                f"{checkpoint_format!r}; give the checkpoint's path"
-            )
-        from flowdrive_planner.weights import embedded_checkpoint
+    if checkpoint_path is None and random_weights_seed is None and checkpoint_format != "flowdrive":
+        raise ValueError(
+            f"FlowDrivePlanner: checkpoint_path is null but checkpoint_format is "
+            f"{checkpoint_format!r}; give the checkpoint's path"
+        )
+    try:
+        return load_network(
+            checkpoint_path,
+            checkpoint_format,
+            device,
+            readers={"lightning": _read_lightning},  # run_training model=flow_drive_model (EMA weights when stored)
+            random_weights_seed=random_weights_seed,
+        )
+    except FileNotFoundError as error:
+        raise FileNotFoundError(f"FlowDrivePlanner: {error}") from error
 
-        checkpoint_path = str(embedded_checkpoint())
-        LOG.info("FlowDrivePlanner: no checkpoint_path; using the embedded model %s", checkpoint_path)
-    if checkpoint_path is None:
-        key = (f"<random:{random_weights_seed}>", "random", str(device), 0.0)
-        if key not in _NETWORKS:
-            with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(int(random_weights_seed))
-                net = FlowDriveNet(ModelConfig())
-            _NETWORKS[key] = net.to(device).eval()
-        return _NETWORKS[key]
-    path = Path(os.path.expandvars(os.path.expanduser(str(checkpoint_path))))
-    if not path.is_file():
-        raise FileNotFoundError(f"FlowDrivePlanner: checkpoint_path {str(path)!r} does not exist or is not a file")
-    key = (str(path.resolve()), checkpoint_format, str(device), path.stat().st_mtime)
-    if key not in _NETWORKS:
-        if checkpoint_format == "flowdrive":
-            net = load_checkpoint(path, map_location=device)
-        elif checkpoint_format == "lightning":  # run_training model=flow_drive_model (EMA weights when stored)
-            net = read_lightning_checkpoint(path, map_location=device)
-        else:
-            net = import_official_checkpoint(path)
-        _NETWORKS[key] = net.to(device).eval()
-        LOG.info("FlowDrivePlanner: loaded %s (%s) on %s", path, checkpoint_format, device)
-    return _NETWORKS[key]
+
+def _read_lightning(path: Path, device: torch.device) -> FlowDriveNet:
+    return read_lightning_checkpoint(path, map_location=device)
 
 
 def _resolve_device(device: str) -> torch.device:
@@ -253,7 +235,7 @@ class FlowDrivePlanner(AbstractPlanner):
             torch.set_num_threads(self._num_threads)
         device = _resolve_device(self._device)
         seed = self._seed if self._random_weights else None
-        net = load_network(self._checkpoint_path, self._checkpoint_format, device, seed)
+        net = load_planner_network(self._checkpoint_path, self._checkpoint_format, device, seed)
         feature_builder = functools.partial(build_features, config=self._feature_config)
         self._core = FlowDriveCore(net, self._core_config, feature_builder=feature_builder, device=device)
         self._core.reset()

@@ -1,7 +1,7 @@
 """:class:`FlowMatchingObjective`: our rectified-flow training loss as a devkit ``AbstractObjective``.
 
-It consumes the :class:`~flowdrive_planner.nuplan.model_wrapper.FlowDriveFlowInput` that
-:class:`~flowdrive_planner.nuplan.model_wrapper.FlowDriveModel` returns (see that module for why the network is
+It consumes the :class:`~flowdrive_planner.nuplan.training.model_wrapper.FlowDriveFlowInput` that
+:class:`~flowdrive_planner.nuplan.training.model_wrapper.FlowDriveModel` returns (see that module for why the network is
 evaluated here and not in the forward pass) and the devkit's ``trajectory`` target ``[B, 40, 3]`` (x [m], y [m],
 heading [rad], ego frame). Per batch it runs the steps of our trainer's ``Trainer.loss``:
 
@@ -34,7 +34,8 @@ from nuplan.planning.training.modeling.types import FeaturesType, ScenarioListTy
 from nuplan.planning.training.preprocessing.features.trajectory import Trajectory
 
 from flowdrive_planner.flow.loss import FlowMatchingTerms, flow_matching_terms
-from flowdrive_planner.nuplan.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveFlowInput
+from flowdrive_planner.flow.path import TimeSampling
+from flowdrive_planner.nuplan.training.model_wrapper import FLOW_INPUT_KEY, TRAJECTORY_KEY, FlowDriveFlowInput
 from flowdrive_planner.training.augmentation import AugmentationConfig, augment
 from flowdrive_planner.training.distributed import DistInfo
 from flowdrive_planner.training.trainer import future_to_state
@@ -79,7 +80,7 @@ class FlowMatchingObjective(AbstractObjective):
         self._augmentation = AugmentationConfig(**values)
         self._weights = {str(k): float(v) for k, v in dict(scenario_type_loss_weighting or {}).items()}
         self._weight = float(weight)
-        self._time_sampling = time_sampling
+        self._time_sampling = cast(TimeSampling, time_sampling)  # checked above
         self._seed = int(seed)
         self._generator: Optional[torch.Generator] = None
 
@@ -161,7 +162,7 @@ class FlowMatchingObjective(AbstractObjective):
             context,
             x_data,
             generator,
-            self._time_sampling,  # type: ignore[arg-type]
+            self._time_sampling,
             net.config.time_scale,
             noise,
             t,
