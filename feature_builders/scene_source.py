@@ -2,7 +2,7 @@
 
 The first half of the one feature path (devkit objects -> ``Scene`` -> :mod:`flowdrive_planner.features`): the
 three feature builders ask their source for the scene and compute their key group from it. Builders sharing one
-source (:func:`~flowdrive_planner.feature_builders.flow_drive.flow_drive_feature_builders`) convert each scenario
+source (:func:`~flowdrive_planner.feature_builders.network_input.flow_drive_feature_builders`) convert each scenario
 and each simulation step once: the source remembers the last scenario object and the last ``PlannerInput`` object
 (by identity, so no stale scene is ever returned for another input) with its scene.
 
