@@ -24,7 +24,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--planner",
         default="expert",
-        help="expert | idm | constant_velocity | flowdrive | flowdrive_star | module:factory",
+        help="expert | idm | constant_velocity | flowdrive | flowdrive_star | pdm_closed | module:factory",
     )
     parser.add_argument("--suite", default="synthetic-val", help="suite name (config/suite/*.yaml)")
     parser.add_argument("--per-type", type=int, default=None, help="only the first N scenarios of each type")

@@ -8,6 +8,8 @@
 
 - ``flowdrive`` / ``flowdrive_star``: :class:`~.flowdrive.FlowDriveSimPlanner` around a
   ``FlowDriveCore`` loaded from ``options["checkpoint"]``.
+- ``pdm_closed``: :class:`~.pdm_closed.PdmClosedSimPlanner`, tuplan_garage's rule-based PDM-Closed from the scene
+  alone (no road network, expert or intent).
 
 Other planners are named ``"package.module:factory"``; the factory is called with the scenario and the options
 mapping and must return an :class:`~flowdrive_planner.world.simulation.interface.SimPlanner`.
@@ -216,6 +218,12 @@ def _flowdrive(mode: str) -> Callable[[Scenario, Mapping[str, str]], SimPlanner]
     return factory
 
 
+def _pdm_closed(scenario: Scenario, options: Mapping[str, str]) -> SimPlanner:
+    from flowdrive_planner.world.simulation.pdm_closed import pdm_closed_planner  # the planning core: lazily
+
+    return pdm_closed_planner(scenario, options)
+
+
 # name -> factory(scenario, options); options are strings from the command line (e.g. checkpoint=PATH).
 PLANNERS: Dict[str, Callable[[Scenario, Mapping[str, str]], SimPlanner]] = {
     "expert": lambda scenario, options: ExpertSimPlanner(scenario.intent),
@@ -223,6 +231,7 @@ PLANNERS: Dict[str, Callable[[Scenario, Mapping[str, str]], SimPlanner]] = {
     "constant_velocity": lambda scenario, options: ConstantVelocitySimPlanner(),
     "flowdrive": _flowdrive("flowdrive"),
     "flowdrive_star": _flowdrive("flowdrive_star"),
+    "pdm_closed": _pdm_closed,
 }
 
 
