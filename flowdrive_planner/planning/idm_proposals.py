@@ -28,14 +28,14 @@ import shapely
 from shapely.geometry import Polygon
 
 from flowdrive_planner.config_mapping import check_types
-from flowdrive_planner.planning.reference_path import ReferencePath
+from flowdrive_planner.planning.proposal_path import ProposalPath
 from flowdrive_planner.scene import VehicleParameters
 from flowdrive_planner.scoring.collisions import box_polygons
 from flowdrive_planner.scoring.states import ego_box_coords
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS
 from flowdrive_planner.validation import check_array, check_fields, check_int, check_numbers, check_positive
 
-__all__ = ["IDMProposalConfig", "IDMProposals", "LeaderObstacles", "idm_acceleration"]
+__all__ = ["IDMProposalConfig", "IDMProposals", "LeaderObstacles", "idm_policy_acceleration"]
 
 _MIN_TARGET_MPS = 1e-3  # [m/s] a zero speed limit still gives a finite free-road term (a full brake)
 
@@ -74,7 +74,7 @@ class IDMProposalConfig:
         return len(self.lateral_offsets_m) * len(self.speed_limit_fractions)
 
 
-def idm_acceleration(
+def idm_policy_acceleration(
     velocity: np.ndarray,
     target_velocity: np.ndarray,
     gap_m: np.ndarray,
@@ -162,7 +162,7 @@ class IDMProposals:
 
     def __init__(
         self,
-        centerline: ReferencePath,
+        centerline: ProposalPath,
         obstacles: LeaderObstacles,
         ego_pose: np.ndarray,
         ego_speed_mps: float,
@@ -173,7 +173,7 @@ class IDMProposals:
         self.config = config
         self.vehicle = vehicle = vehicle if vehicle is not None else VehicleParameters()
         self.obstacles = obstacles
-        self.paths: List[ReferencePath] = [centerline.offset(float(offset)) for offset in config.lateral_offsets_m]
+        self.paths: List[ProposalPath] = [centerline.offset(float(offset)) for offset in config.lateral_offsets_m]
         fractions = np.asarray(config.speed_limit_fractions, dtype=np.float64)
         limit = config.fallback_speed_limit_mps if speed_limit_mps is None else float(speed_limit_mps)
         count, policies = config.num_proposals, len(fractions)
@@ -261,6 +261,6 @@ class IDMProposals:
         lead = self.leader[rows]
         target = np.maximum(self.target_mps[rows], _MIN_TARGET_MPS)
         gap = lead[:, 0] - progress - lead[:, 2]
-        acceleration = idm_acceleration(velocity, target, gap, lead[:, 1], self.config)
+        acceleration = idm_policy_acceleration(velocity, target, gap, lead[:, 1], self.config)
         self.progress[rows, step] = progress + self.config.dt_s * velocity
         self.velocity[rows, step] = velocity + self.config.dt_s * acceleration

@@ -33,7 +33,7 @@ from shapely.geometry import Polygon
 from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.planning.fallback import FallbackConfig, brake_plan
 from flowdrive_planner.planning.idm_proposals import IDMProposalConfig, IDMProposals, LeaderObstacles
-from flowdrive_planner.planning.reference_path import ReferencePath
+from flowdrive_planner.planning.proposal_path import ProposalPath
 from flowdrive_planner.scene import Scene
 from flowdrive_planner.scoring import (
     ForecastConfig,
@@ -131,7 +131,7 @@ def _leader_obstacles(scene: Scene, context: ScoringContext, ignored_red: Set[st
     return LeaderObstacles(obstacles.corners, speeds, headings, active, polygons)
 
 
-class _Timer:
+class _PdmStepTimer:
     def __init__(self, timings: Dict[str, float], name: str) -> None:
         self.timings, self.name, self.start = timings, name, 0.0
 
@@ -148,7 +148,7 @@ class PdmClosedCore:
 
     def __init__(self, config: Optional[PdmClosedConfig] = None) -> None:
         self.config = config if config is not None else PdmClosedConfig()
-        self.path: Optional[ReferencePath] = None
+        self.path: Optional[ProposalPath] = None
         self.collided: FrozenSet[str] = frozenset()
         self.entered_red: Set[str] = set()
 
@@ -186,14 +186,14 @@ class PdmClosedCore:
 
     def _plan(self, scene: Scene, timings: Dict[str, float]) -> PdmClosedPlan:
         config = self.config
-        with _Timer(timings, "centerline"):
+        with _PdmStepTimer(timings, "centerline"):
             if self.path is None:
                 route = route_centerline(scene)
                 if route is None:
                     raise ValueError(f"no route lane: none of {len(scene.route_roadblock_ids)} roadblocks in the map")
-                self.path = ReferencePath.from_points(route.points)
+                self.path = ProposalPath.from_points(route.points)
         path = self.path
-        with _Timer(timings, "context"):
+        with _PdmStepTimer(timings, "context"):
             context, self.collided = build_scoring_context(scene, config.forecast, path.points, self.collided)
             footprint = Polygon(ego_box_coords(context.ego_state, context.vehicle)[:4])
             red = context.red_lights
@@ -202,7 +202,7 @@ class PdmClosedCore:
             }
             lane_id = starting_lane(scene)
             limit = None if lane_id is None else scene.map.lane(lane_id).speed_limit_mps
-        with _Timer(timings, "proposals"):
+        with _PdmStepTimer(timings, "proposals"):
             ego_state = context.ego_state
             generator = IDMProposals(
                 path,
@@ -214,11 +214,11 @@ class PdmClosedCore:
                 config.proposals,
             )
             proposals = generator.proposals()
-        with _Timer(timings, "track"):
+        with _PdmStepTimer(timings, "track"):
             states = simulate(proposals, ego_state, context.vehicle, context.dt, config.tracker)
-        with _Timer(timings, "score"):
+        with _PdmStepTimer(timings, "score"):
             result = score_candidates(states, context, config.scorer)
-        with _Timer(timings, "select"):
+        with _PdmStepTimer(timings, "select"):
             best = int(result.best_index)
             if result.emergency_brake:
                 LOG.debug("PDM-Closed emergency brake: the best proposal collides at fault within the brake horizon")

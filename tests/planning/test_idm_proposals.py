@@ -6,12 +6,17 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from flowdrive_planner.planning.idm_proposals import IDMProposalConfig, IDMProposals, LeaderObstacles, idm_acceleration
-from flowdrive_planner.planning.reference_path import ReferencePath
+from flowdrive_planner.planning.idm_proposals import (
+    IDMProposalConfig,
+    IDMProposals,
+    LeaderObstacles,
+    idm_policy_acceleration,
+)
+from flowdrive_planner.planning.proposal_path import ProposalPath
 from flowdrive_planner.scene import VehicleParameters
 
 VEHICLE = VehicleParameters()
-LINE = ReferencePath.from_points(np.stack([np.arange(-20.0, 301.0), np.full(321, -1.75)], axis=-1))
+LINE = ProposalPath.from_points(np.stack([np.arange(-20.0, 301.0), np.full(321, -1.75)], axis=-1))
 
 
 def _no_obstacles(steps: int = 81) -> LeaderObstacles:
@@ -33,7 +38,7 @@ def _generator(obstacles: LeaderObstacles, speed: float = 8.0, limit: float = 13
 
 
 def test_reference_path_interpolates_projects_and_offsets() -> None:
-    path = ReferencePath.from_points(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
+    path = ProposalPath.from_points(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
     assert path.points.shape == (3, 2) and path.length == pytest.approx(20.0)  # the repeated vertex is merged
     poses = path.interpolate(np.array([-1.0, 5.0, 15.0, 25.0]))
     assert np.allclose(poses[:, :2], [[0.0, 0.0], [5.0, 0.0], [10.0, 5.0], [10.0, 10.0]])  # clipped at both ends
@@ -52,13 +57,13 @@ def test_idm_acceleration_closed_form() -> None:
     # v = 10, v0 = 12, gap 30 m to a leader at 6 m/s: s* = 1 + 15 + 10 * 4 / (2 sqrt(4.5)).
     s_star = 1.0 + 10.0 * 1.5 + 10.0 * 4.0 / (2.0 * np.sqrt(1.5 * 3.0))
     expected = 1.5 * (1.0 - (10.0 / 12.0) ** 10 - (s_star / 30.0) ** 2)
-    assert idm_acceleration(np.array([10.0]), np.array([12.0]), np.array([30.0]), np.array([6.0]), config)[0] == (
-        pytest.approx(expected, rel=1e-12)
-    )
+    assert idm_policy_acceleration(np.array([10.0]), np.array([12.0]), np.array([30.0]), np.array([6.0]), config)[
+        0
+    ] == (pytest.approx(expected, rel=1e-12))
     # The clamps: a_max from standstill on a free road, -b_max when the gap is below s0.
-    free = idm_acceleration(np.array([0.0]), np.array([10.0]), np.array([1e9]), np.array([0.0]), config)
+    free = idm_policy_acceleration(np.array([0.0]), np.array([10.0]), np.array([1e9]), np.array([0.0]), config)
     assert free[0] == pytest.approx(1.5)
-    jammed = idm_acceleration(np.array([10.0]), np.array([10.0]), np.array([0.2]), np.array([0.0]), config)
+    jammed = idm_policy_acceleration(np.array([10.0]), np.array([10.0]), np.array([0.2]), np.array([0.0]), config)
     assert jammed[0] == -3.0
 
 
@@ -87,7 +92,9 @@ def test_free_road_accelerates_toward_the_target_and_never_exceeds_it() -> None:
     assert np.all(velocity[:, -1] > 0.95 * np.minimum(target[:, 0], 4.0 * 1.5))  # 4 s at up to a_max = 1.5 m/s^2
     # First step in closed form: the leader is the path's end (l_rear = half the ego length).
     gap = LINE.length - 20.0 - VEHICLE.length / 2
-    first = idm_acceleration(np.zeros(15), generator.target_mps, np.full(15, gap), np.zeros(15), IDMProposalConfig())
+    first = idm_policy_acceleration(
+        np.zeros(15), generator.target_mps, np.full(15, gap), np.zeros(15), IDMProposalConfig()
+    )
     assert np.allclose(generator.velocity[:, 1], 0.1 * first, rtol=0, atol=1e-15)
     assert np.allclose(np.diff(generator.progress[:, :41], axis=1), 0.1 * velocity[:, :-1], atol=1e-12)
 

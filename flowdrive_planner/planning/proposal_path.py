@@ -18,7 +18,7 @@ from shapely.ops import substring
 from flowdrive_planner.geometry import wrap_angle
 from flowdrive_planner.validation import check_array, set_field
 
-__all__ = ["ReferencePath"]
+__all__ = ["ProposalPath"]
 
 _DUPLICATE_M = 1e-6  # [m] consecutive vertices closer than this are merged (lane joins repeat a point)
 
@@ -32,7 +32,7 @@ def _vertex_headings(points: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class ReferencePath:
+class ProposalPath:
     """A path of ``P >= 2`` distinct vertices (build with :meth:`from_points`).
 
     Attributes:
@@ -46,31 +46,31 @@ class ReferencePath:
     arc: np.ndarray
 
     def __post_init__(self) -> None:
-        points = check_array("ReferencePath.points", self.points, (None, 2))
+        points = check_array("ProposalPath.points", self.points, (None, 2))
         if points.shape[0] < 2:
-            raise ValueError(f"ReferencePath.points: expected shape [P >= 2, 2], got {list(points.shape)}")
+            raise ValueError(f"ProposalPath.points: expected shape [P >= 2, 2], got {list(points.shape)}")
         set_field(self, "points", points)
-        set_field(self, "headings", check_array("ReferencePath.headings", self.headings, (points.shape[0],)))
-        arc = check_array("ReferencePath.arc", self.arc, (points.shape[0],))
+        set_field(self, "headings", check_array("ProposalPath.headings", self.headings, (points.shape[0],)))
+        arc = check_array("ProposalPath.arc", self.arc, (points.shape[0],))
         if not np.all(np.diff(arc) > 0):
-            raise ValueError("ReferencePath.arc: expected strictly increasing arc lengths")
+            raise ValueError("ProposalPath.arc: expected strictly increasing arc lengths")
         set_field(self, "arc", arc)
         line = LineString(points)
         shapely.prepare(line)
         set_field(self, "_line", line)
 
     @classmethod
-    def from_points(cls, points: np.ndarray) -> ReferencePath:
+    def from_points(cls, points: np.ndarray) -> ProposalPath:
         """The path through ``points`` ``[P, 2]`` (consecutive duplicates merged; >= 2 distinct points needed)."""
         points = check_array("points", points, (None, 2))
         keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=-1) > _DUPLICATE_M])
         points = points[keep]
         if points.shape[0] < 2:
-            raise ValueError("ReferencePath.from_points: expected at least 2 distinct points")
+            raise ValueError("ProposalPath.from_points: expected at least 2 distinct points")
         return cls._build(points, _vertex_headings(points))
 
     @classmethod
-    def _build(cls, points: np.ndarray, headings: np.ndarray) -> ReferencePath:
+    def _build(cls, points: np.ndarray, headings: np.ndarray) -> ProposalPath:
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=-1))])
         return cls(points, headings, arc)
 
@@ -99,7 +99,7 @@ class ReferencePath:
         heading = np.interp(distances, self.arc, self.headings)
         return np.stack([x, y, wrap_angle(heading)], axis=-1)
 
-    def offset(self, lateral_m: float) -> ReferencePath:
+    def offset(self, lateral_m: float) -> ProposalPath:
         """The path shifted by ``lateral_m`` [m] along each vertex's left normal (headings kept)."""
         if lateral_m == 0.0:
             return self
