@@ -69,6 +69,7 @@ forecast:
   stopped_speed_mps: 0.05             # [m/s] slower agents count as stopped
   dt: ${..dt_s}                       # [s] = the top-level dt_s
   centerline_fallback_m: 100.0        # [m] straight centreline ahead of ego when there is no route
+  drivable_radius_m: null             # [m] lanes this near the ego box centre are drivable (null: map_radius_m)
 tracker:                              # LQR + kinematic bicycle (PDM's parameters)
   q_longitudinal: 10.0                # velocity error weight
   r_longitudinal: 1.0                 # acceleration weight

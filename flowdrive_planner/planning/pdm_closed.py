@@ -61,7 +61,9 @@ class PdmClosedConfig:
     and brake plans."""
 
     proposals: IDMProposalConfig = field(default_factory=IDMProposalConfig)
-    forecast: ForecastConfig = field(default_factory=lambda: ForecastConfig(num_steps=81))
+    # 81 steps: the leaders of the 80-step trajectory; drivable area within 120 m: the 4 s proposals at up to 29 m/s
+    # (50 m, PDM's radius, cuts fast proposals off the map where roadblocks are short: off-road, then DAC = 0)
+    forecast: ForecastConfig = field(default_factory=lambda: ForecastConfig(num_steps=81, drivable_radius_m=120.0))
     scorer: ScorerConfig = field(default_factory=lambda: ScorerConfig(mode="pdm_compat"))
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     fallback: FallbackConfig = field(default_factory=FallbackConfig)

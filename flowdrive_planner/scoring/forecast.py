@@ -4,8 +4,9 @@ Forecast (PDM with the FlowDrive velocity fix): objects farther than ``map_radiu
 dropped, then the nearest 50 vehicles, 25 pedestrians, 10 bicycles and 50 static objects are kept. Agents
 translate without rotating along their velocity vector when faster than 0.5 m/s, otherwise along their heading
 (flipped when moving backwards) at their speed; footprints are evaluated every ``hold_steps`` steps and held in
-between. Map: the lanes and connectors near ego form the drivable area (route flags and speed limits per lane),
-lane connectors stand in for intersections, and red lights on route connectors become red-light polygons.
+between. Map: the lanes and connectors within ``drivable_radius_m`` (default: ``map_radius_m``) of the ego box
+centre form the drivable area (route flags and speed limits per lane), lane connectors stand in for intersections,
+and red lights on route connectors become red-light polygons.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ class ForecastConfig:
     stopped_speed_mps: float = 0.05  # agents this slow count as stopped
     dt: float = 0.1  # [s]
     centerline_fallback_m: float = 100.0  # [m] straight centreline ahead of ego when there is no route
+    drivable_radius_m: Optional[float] = None  # [m] lanes this near the ego box centre are drivable; None: map radius
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -53,6 +55,8 @@ class ForecastConfig:
         check_fields(self, check_int, ("max_vehicles", "max_pedestrians", "max_bicycles", "max_static"), minimum=0)
         check_fields(self, check_positive, ("map_radius_m", "dt", "centerline_fallback_m"))
         check_fields(self, check_non_negative, ("velocity_direction_min_speed_mps", "stopped_speed_mps"))
+        if self.drivable_radius_m is not None:
+            check_fields(self, check_positive, ("drivable_radius_m",))
 
 
 def ego_state_array(scene: Scene) -> np.ndarray:
@@ -168,7 +172,8 @@ def build_scoring_context(
     touching = shapely.intersects(box_polygons(obstacles.corners[0]), footprint) if len(obstacles) else []
     collided = frozenset(previously_collided) | {token for token, hit in zip(obstacles.tokens, touching) if hit}
 
-    indices = scene.map.lanes_within(ego_box[4], config.map_radius_m)
+    radius = config.map_radius_m if config.drivable_radius_m is None else config.drivable_radius_m
+    indices = scene.map.lanes_within(ego_box[4], radius)
     lanes = [scene.map.lanes[int(index)] for index in indices]
     lanes = [lane for lane in lanes if lane.polygon is not None]
     route = set(scene.route_roadblock_ids)

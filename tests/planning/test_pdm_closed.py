@@ -79,6 +79,19 @@ def test_brakes_for_a_red_light_on_its_route_lane() -> None:
     assert (green.poses[:, 0] + FRONT).max() > 40.0  # the light alone made it stop
 
 
+def test_fast_proposals_stay_on_the_drivable_map() -> None:
+    # 20 m/s on 60 m roadblocks: the 4 s proposals reach 80+ m ahead, beyond PDM's 50 m drivable-area radius.
+    road = MapView(straight_road(segments=5, speed_limit_mps=22.0))
+    scene = Scene(
+        ego=ego_history(x=10.0, speed=20.0), map=road, route_roadblock_ids=("rb0", "rb1", "rb2", "rb3", "rb4")
+    )
+    plan = PdmClosedCore().plan(scene)
+    assert plan.metrics is not None and np.all(plan.metrics.drivable_area_compliance[[0, 1, 2, 3, 4, 10, 11, 12]] == 1)
+    assert plan.best_index in (4, 14)  # full speed (centre, or +1 m into the free left lane)
+    narrow = PdmClosedCore(PdmClosedConfig(forecast=ForecastConfig(num_steps=81))).plan(scene)
+    assert narrow.metrics is not None and narrow.metrics.drivable_area_compliance[4] == 0  # cut off the map
+
+
 def test_emergency_brake_when_every_proposal_collides_soon() -> None:
     scene = lead_vehicle_scene(ego_speed=4.0, lead_gap_m=FRONT + 2.4 + 0.3, lead_speed=0.0)  # 0.3 m to go
     plan = PdmClosedCore().plan(scene)

@@ -159,6 +159,16 @@ def test_context_map_route_lights_and_collided() -> None:
     np.testing.assert_allclose(context.drivable_area.limits_mps, 12.0)
 
 
+def test_drivable_radius_widens_the_map_but_not_the_obstacles() -> None:
+    tracks = agents({"far": (AgentType.VEHICLE, (60.0, -1.75, 0.0), (0.0, 0.0))})  # 68.5 m from the ego centre
+    wide, _ = build_scoring_context(scene(tracks), ForecastConfig(drivable_radius_m=80.0))
+    assert set(wide.drivable_area.ids) == {"A", "B", "C", "D", "L"} and "far" not in wide.obstacles.tokens
+    default, _ = build_scoring_context(scene(tracks), ForecastConfig(drivable_radius_m=None))
+    assert set(default.drivable_area.ids) == {"A", "B", "L"}  # the map radius (50 m) by default
+    with pytest.raises(ValueError, match="drivable_radius_m"):
+        ForecastConfig(drivable_radius_m=0.0)
+
+
 def test_scene_context_scores_as_expected() -> None:
     # The stopped pedestrian on the ego lane 15 m ahead is hit at 10 m/s, not when stopping; the red connector B
     # starts 10 m ahead, so driving on fails the red-light term.
