@@ -19,7 +19,7 @@ driven history (``reference/devkit_pdm.md`` A.6, B.2):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import shapely
@@ -32,6 +32,7 @@ from flowdrive_planner.scoring.comfort import ComfortBounds, savgol_smooth
 from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.simulation.closed_loop import SimulationResult
+from flowdrive_planner.world.simulation.failures import Infraction, MetricFrames, first_infraction, scenario_infractions
 from flowdrive_planner.world.synthetic.path import ReferencePath
 from flowdrive_planner.world.synthetic.scenario import Scenario
 
@@ -74,7 +75,9 @@ class ScoreConfig:
 @dataclass(frozen=True)
 class ScenarioScore:
     """The score of one simulated scenario: ``metrics`` (name -> value, :data:`METRIC_NAMES`) and ``score``;
-    ``events`` lists at-fault collisions as ``(track id, CollisionType name, time [s])``."""
+    ``events`` lists at-fault collisions as ``(track id, CollisionType name, time [s])``; ``infractions`` every
+    infraction in time order and ``failure`` the first one when the score is below 1
+    (:mod:`~flowdrive_planner.world.simulation.failures`)."""
 
     token: str
     scenario_type: str
@@ -83,6 +86,8 @@ class ScenarioScore:
     metrics: Dict[str, float]
     score: float
     events: Tuple[Tuple[str, str, float], ...] = ()
+    failure: Optional[Infraction] = None
+    infractions: Tuple[Infraction, ...] = ()
 
 
 def _abs_bearing(states: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -193,13 +198,14 @@ def _time_to_collision(
     at_fault_frames: Sequence[int],
     ignored: Dict[str, int],
     config: ScoreConfig,
-) -> float:
-    """1 when the constant-velocity TTC stays >= the bound at every moving frame, else 0."""
+) -> Tuple[float, Optional[Tuple[int, int]]]:
+    """1 when the constant-velocity TTC stays >= the bound at every moving frame, else 0; the (frame, agent row) of
+    the earliest violation (None at an at-fault collision)."""
     if at_fault_frames:
-        return 0.0
+        return 0.0, None
     agents = result.agents
     if not len(agents):
-        return 1.0
+        return 1.0, None
     ego = result.ego
     speed = np.hypot(ego[:, StateIndex.VELOCITY_X], ego[:, StateIndex.VELOCITY_Y])
     heading = ego[:, StateIndex.HEADING]
@@ -217,12 +223,15 @@ def _time_to_collision(
             relevant[agents.track_ids.index(name), frame:] = False
     rows, frames = np.nonzero(relevant)
     if not rows.size:
-        return 1.0
+        return 1.0, None
     shift = horizons[None, :, None, None]
     ego_future = coords[frames, None, :4] + ego_velocity[frames, None, None] * shift  # [P, H, 4, 2]
     agent_future = corners[rows, frames][:, None] + agents.velocities[rows, frames][:, None, None] * shift
-    collide = boxes_overlap(ego_future, agent_future)
-    return 0.0 if np.any(collide[:, horizons < config.ttc_bound_s]) else 1.0
+    collide = np.any(boxes_overlap(ego_future, agent_future)[:, horizons < config.ttc_bound_s], axis=1)  # [P]
+    if not np.any(collide):
+        return 1.0, None
+    first = int(np.argmin(np.where(collide, frames, frames.max() + 1)))
+    return 0.0, (int(frames[first]), int(rows[first]))
 
 
 def _route_progress(path: ReferencePath, points: np.ndarray) -> float:
@@ -238,7 +247,10 @@ def _route_progress(path: ReferencePath, points: np.ndarray) -> float:
     return float(s[0]) - s_values[0]
 
 
-def _comfort(result: SimulationResult, vehicle: VehicleParameters, bounds: ComfortBounds) -> float:
+def _comfort(
+    result: SimulationResult, vehicle: VehicleParameters, bounds: ComfortBounds
+) -> Tuple[float, Optional[int]]:
+    """1 when every comfort bound holds at every frame, else 0 and the first frame outside one."""
     ego = result.ego
     dt = float(np.mean(np.diff(result.time_s)))
     omega = ego[:, StateIndex.ANGULAR_VELOCITY]
@@ -253,14 +265,14 @@ def _comfort(result: SimulationResult, vehicle: VehicleParameters, bounds: Comfo
     yaw_rate = savgol_smooth(heading, 15, 2, 1, dt)
     yaw_acc = savgol_smooth(heading, 15, 3, 2, dt)
     inside = (
-        np.all((lon > bounds.min_lon_acceleration) & (lon < bounds.max_lon_acceleration))
-        and np.all(np.abs(lat) < bounds.max_abs_lat_acceleration)
-        and np.all(np.abs(jerk) < bounds.max_abs_jerk)
-        and np.all(np.abs(lon_jerk) < bounds.max_abs_lon_jerk)
-        and np.all(np.abs(yaw_rate) < bounds.max_abs_yaw_rate)
-        and np.all(np.abs(yaw_acc) < bounds.max_abs_yaw_acceleration)
-    )
-    return 1.0 if inside else 0.0
+        ((lon > bounds.min_lon_acceleration) & (lon < bounds.max_lon_acceleration))
+        & (np.abs(lat) < bounds.max_abs_lat_acceleration)
+        & (np.abs(jerk) < bounds.max_abs_jerk)
+        & (np.abs(lon_jerk) < bounds.max_abs_lon_jerk)
+        & (np.abs(yaw_rate) < bounds.max_abs_yaw_rate)
+        & (np.abs(yaw_acc) < bounds.max_abs_yaw_acceleration)
+    )  # [F]
+    return (1.0, None) if np.all(inside) else (0.0, int(np.argmin(inside)))
 
 
 def score_simulation(
@@ -273,7 +285,8 @@ def score_simulation(
     tangent, limit, several_lanes = _lane_context(result, scenario, center, coords[:, :4])
     distance = shapely.distance(scenario.road_network.drivable_union(), shapely.points(coords[:, :4].reshape(-1, 2)))
     off_road = (distance.reshape(-1, 4) > 1e-6).any(axis=1)
-    dac = 0.0 if np.any(distance > config.drivable_tolerance_m) else 1.0
+    outside = distance > config.drivable_tolerance_m  # [F * 4]
+    dac = 0.0 if np.any(outside) else 1.0
 
     nc, events, ignored = _collisions(result, coords, several_lanes, off_road, scenario, config)
 
@@ -288,6 +301,7 @@ def score_simulation(
     sums = np.convolve(along, np.ones(window), mode="valid") if along.size >= window else along.sum(keepdims=True)
     worst = -float(min(sums.min(initial=0.0), 0.0))
     ddc = 1.0 if worst < config.direction_compliance_m else (0.5 if worst < config.direction_violation_m else 0.0)
+    backward = -sums >= config.direction_compliance_m  # window j ends at frame j + window
 
     path = scenario.road_network.path(scenario.intent.lane_ids)
     expert_center = ego_box_coords(
@@ -302,7 +316,7 @@ def score_simulation(
         ratio = min(1.0, max(ego_progress, threshold) / max(expert_progress, threshold))
     emp = 1.0 if ratio >= config.making_progress_ratio else 0.0
 
-    ttc = _time_to_collision(result, coords, [round(e[2] * 10) for e in events], ignored, config)
+    ttc, ttc_frame = _time_to_collision(result, coords, [round(e[2] * 10) for e in events], ignored, config)
 
     speed = np.hypot(result.ego[:, StateIndex.VELOCITY_X], result.ego[:, StateIndex.VELOCITY_Y])
     overspeed = np.where(np.isfinite(limit), np.maximum(speed - np.nan_to_num(limit, posinf=1e9), 0.0), 0.0)
@@ -310,7 +324,7 @@ def score_simulation(
     dt = float(np.mean(np.diff(result.time_s)))
     sl = max(0.0, 1.0 - float(np.sum(overspeed[1:]) * dt) / (config.overspeed_scale_mps * max(duration, dt)))
 
-    comfort = _comfort(result, vehicle, config.comfort)
+    comfort, comfort_frame = _comfort(result, vehicle, config.comfort)
     metrics = {
         "no_at_fault_collisions": nc,
         "drivable_area_compliance": dac,
@@ -323,14 +337,25 @@ def score_simulation(
     }
     multiplier = float(np.prod([metrics[name] for name in MULTIPLIERS]))
     weighted = sum(WEIGHTS[name] * metrics[name] for name in WEIGHTS) / sum(WEIGHTS.values())
+    frames = MetricFrames(
+        int(np.argmax(outside)) // 4 if dac < 1.0 else None,
+        min(int(np.argmax(backward)) + window, along.size) if ddc < 1.0 else None,
+        ttc_frame,
+        1 + int(np.argmax(overspeed[1:] > 0.0)) if sl < 1.0 else None,
+        comfort_frame,
+    )
+    infractions = scenario_infractions(result, scenario, metrics, events, frames)
+    score = multiplier * weighted
     return ScenarioScore(
         result.token,
         result.scenario_type,
         result.planner,
         result.reactive,
         metrics,
-        multiplier * weighted,
+        score,
         tuple(events),
+        first_infraction(infractions) if score < 1.0 else None,
+        infractions,
     )
 
 

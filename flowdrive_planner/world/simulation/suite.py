@@ -25,7 +25,16 @@ from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run
 from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore, score_simulation, type_table
 from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate_scenario
 
-__all__ = ["SuiteCase", "format_tables", "load_suite", "run_case", "run_suite", "suite_path", "write_results"]
+__all__ = [
+    "SuiteCase",
+    "format_tables",
+    "load_suite",
+    "results_payload",
+    "run_case",
+    "run_suite",
+    "suite_path",
+    "write_results",
+]
 
 LOGGER = logging.getLogger(__name__)
 TYPE_SEED_STRIDE = 1000
@@ -132,8 +141,13 @@ def format_tables(scores: Sequence[ScenarioScore], per_scenario: bool = False) -
     return "\n".join(lines)
 
 
+def results_payload(scores: Sequence[ScenarioScore], meta: Dict[str, object]) -> Dict[str, object]:
+    """The results as written to JSON: the settings, the per-type table and every scenario's fields (metrics,
+    events, failure, infractions)."""
+    return {"meta": meta, "types": type_table(scores), "scenarios": [asdict(item) for item in scores]}
+
+
 def write_results(path: Path, scores: Sequence[ScenarioScore], meta: Dict[str, object]) -> None:
-    """JSON with the settings, the per-type table and every scenario's metrics."""
-    payload = {"meta": meta, "types": type_table(scores), "scenarios": [asdict(item) for item in scores]}
+    """JSON (:func:`results_payload`) with the settings, the per-type table and every scenario's fields."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
+    Path(path).write_text(json.dumps(results_payload(scores, meta), indent=2, sort_keys=True) + "\n")
