@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Dict
 
 from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
 
@@ -36,12 +36,22 @@ def register(subparsers: Any) -> None:
     add_planner_arguments(parser)
     parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
     parser.add_argument("--per-scenario", action="store_true", help="also print every scenario")
+    parser.add_argument(
+        "--failures", action="store_true", help="also print the first-failure kinds per type (flowdrive failures)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=_simulate)
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from flowdrive_planner.world.simulation.suite import format_tables, load_suite, run_suite, write_results
+    from flowdrive_planner.world.simulation.failure_table import failure_table
+    from flowdrive_planner.world.simulation.suite import (
+        format_tables,
+        load_suite,
+        results_payload,
+        run_suite,
+        write_results,
+    )
 
     only = None if args.types is None else [name.strip() for name in args.types.split(",") if name.strip()]
     cases, reactive = load_suite(args.suite, args.per_type, only)
@@ -53,16 +63,16 @@ def _simulate(args: argparse.Namespace) -> int:
     mode = "reactive" if reactive else "non-reactive"
     print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}, {elapsed:.1f} s)")
     print(format_tables(scores, per_scenario=args.per_scenario))
+    meta: Dict[str, object] = {
+        "planner": args.planner,
+        "suite": args.suite,
+        "reactive": reactive,
+        "scenarios": len(cases),
+        "seconds": round(elapsed, 1),
+    }
+    if args.failures:
+        print("\nFirst failure of each scenario below 1, per type:")
+        print(failure_table(results_payload(scores, meta)))
     if args.output is not None:
-        write_results(
-            args.output,
-            scores,
-            {
-                "planner": args.planner,
-                "suite": args.suite,
-                "reactive": reactive,
-                "scenarios": len(cases),
-                "seconds": round(elapsed, 1),
-            },
-        )
+        write_results(args.output, scores, meta)
     return 0

@@ -37,10 +37,13 @@ def test_generate_simulate_render(tmp_path: Path, capsys: pytest.CaptureFixture)
             "--output",
             str(tmp_path / "scores.json"),
             "--no-progress",
+            "--failures",
         ]
     )
     assert args.func(args) == 0
-    assert "stopping_with_lead" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "stopping_with_lead" in out
+    assert "| type | n | < 1 | rear |" in out and "| stopping_with_lead | 1 | 1 | 1 |" in out
     assert json.loads((tmp_path / "scores.json").read_text())["meta"]["planner"] == "constant_velocity"
     args = _parse(
         ["render", "--seed", "2", "--time", "1.0", "--planner", "expert", "--output", str(tmp_path / "x.png")]
