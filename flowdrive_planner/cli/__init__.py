@@ -24,6 +24,8 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "import_official",
     "generate",
     "simulate",
+    "failures",
+    "compare",
     "render",
     "train",
     "cluster",
