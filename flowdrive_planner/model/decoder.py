@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from flowdrive_planner.model.config import ModelConfig
-from flowdrive_planner.model.layers import MultiheadAttention, allowed_keys
+from flowdrive_planner.model.layers import MultiheadAttention, TanhGELU, allowed_keys
 
 __all__ = [
     "DecoderCache",
@@ -98,12 +98,12 @@ class DiTBlock(nn.Module):
         self.norm1 = nn.LayerNorm(d)
         self.attn = MultiheadAttention(d, config.num_heads, config.dropout)
         self.norm2 = nn.LayerNorm(d)
-        self.mlp1 = nn.Sequential(nn.Linear(d, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, d))
+        self.mlp1 = nn.Sequential(nn.Linear(d, hidden), TanhGELU(), nn.Linear(hidden, d))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(d, 6 * d))
         self.norm3 = nn.LayerNorm(d)
         self.cross_attn = MultiheadAttention(d, config.num_heads, config.dropout)
         self.norm4 = nn.LayerNorm(d)
-        self.mlp2 = nn.Sequential(nn.Linear(d, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, d))
+        self.mlp2 = nn.Sequential(nn.Linear(d, hidden), TanhGELU(), nn.Linear(hidden, d))
 
     def forward(
         self, x: torch.Tensor, condition: torch.Tensor, kv: KeyValue, allowed: torch.Tensor, repeats: int
@@ -132,7 +132,7 @@ class FinalLayer(nn.Module):
         self.proj = nn.Sequential(
             nn.LayerNorm(hidden_dim),
             nn.Linear(hidden_dim, 4 * hidden_dim),
-            nn.GELU(approximate="tanh"),
+            TanhGELU(),
             nn.LayerNorm(4 * hidden_dim),
             nn.Linear(4 * hidden_dim, output_dim),
         )

@@ -1,4 +1,4 @@
-"""Attention, the one block that both the scene encoder and the DiT decoder use.
+"""Attention, the one block that both the scene encoder and the DiT decoder use, and the decoder's tanh-GELU.
 
 Parameter names follow ``nn.MultiheadAttention`` (``in_proj_weight``, ``in_proj_bias``, ``out_proj``), so the
 positional EMA shadow lists of an official checkpoint line up with ``module.parameters()``.
@@ -8,13 +8,38 @@ Shapes: B batch, L query tokens, N key tokens, D width, nh heads, dh = D / nh.
 
 from __future__ import annotations
 
+import math
 from typing import Optional, Tuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["MultiheadAttention", "allowed_keys"]
+__all__ = ["MultiheadAttention", "TanhGELU", "allowed_keys", "tanh_gelu"]
+
+_GELU_LINEAR = 2.0 * math.sqrt(2.0 / math.pi)  # 2 sqrt(2 / pi)
+_GELU_CUBIC = _GELU_LINEAR * 0.044715  # 2 sqrt(2 / pi) 0.044715
+
+
+def tanh_gelu(x: torch.Tensor) -> torch.Tensor:
+    """The tanh approximation of GELU, ``0.5 x (1 + tanh(sqrt(2 / pi) (x + 0.044715 x^3)))``, elementwise.
+
+    Computed as the equal ``x * sigmoid(2 sqrt(2 / pi) x (1 + 0.044715 x^2))``: torch's CPU ``tanh`` (and with it
+    ``F.gelu(approximate="tanh")``) is about four times slower than its ``sigmoid``, and the decoder MLPs spend a
+    quarter of a FlowDrive* step there. The two forms agree to a few float32 ulps (``|diff| <= 5e-7`` for
+    ``|x| <= 10``); gradients flow through the same formula.
+    """
+    inner = torch.square(x).mul_(_GELU_CUBIC).add_(_GELU_LINEAR).mul_(x)  # 2 sqrt(2/pi) (x + 0.044715 x^3)
+    if torch.is_grad_enabled() and x.requires_grad:
+        return x * torch.sigmoid(inner)  # out of place: autograd keeps the intermediates
+    return inner.sigmoid_().mul_(x)
+
+
+class TanhGELU(nn.Module):
+    """``nn.GELU(approximate="tanh")`` computed by :func:`tanh_gelu` (no parameters; same state dict)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return tanh_gelu(x)
 
 
 def allowed_keys(padding_mask: torch.Tensor) -> torch.Tensor:

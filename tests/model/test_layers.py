@@ -1,11 +1,13 @@
-"""The shared attention layer: ``nn.MultiheadAttention``'s function on its parameters; the all-padded-row rule."""
+"""The shared attention layer: ``nn.MultiheadAttention``'s function on its parameters; the all-padded-row rule;
+the sigmoid form of the tanh-GELU."""
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from flowdrive_planner.model.layers import MultiheadAttention, allowed_keys
+from flowdrive_planner.model.layers import MultiheadAttention, TanhGELU, allowed_keys, tanh_gelu
 
 
 def test_allowed_keys_inverts_padding_and_keeps_key_zero_for_empty_rows() -> None:
@@ -35,3 +37,19 @@ def test_attention_matches_torch_multihead_attention() -> None:
         assert k.shape == v.shape == (2, 3, 5, 4) and k.is_contiguous()
         cached = ours.attend(ours.project_query(query), k, v, allowed_keys(padding))
         assert torch.equal(cached, ours(query, tokens, allowed_keys(padding)))
+
+
+def test_tanh_gelu_equals_torch_tanh_gelu_and_keeps_its_input() -> None:
+    x = torch.linspace(-12.0, 12.0, 200_001)
+    before = x.clone()
+    torch.testing.assert_close(tanh_gelu(x), F.gelu(x, approximate="tanh"), rtol=0, atol=5e-7)
+    assert torch.equal(x, before)  # the in-place steps work on a new tensor
+    module = TanhGELU()
+    assert not list(module.parameters()) and module.state_dict() == {}
+
+
+def test_tanh_gelu_gradient_matches_torch() -> None:
+    x = torch.linspace(-6.0, 6.0, 10_001, requires_grad=True)
+    (grad,) = torch.autograd.grad(tanh_gelu(x).sum(), x)
+    (expected,) = torch.autograd.grad(F.gelu(x, approximate="tanh").sum(), x)
+    torch.testing.assert_close(grad, expected, rtol=0, atol=4e-6)  # a few ulps of the derivative (<= 1.13)
