@@ -8,7 +8,7 @@
 # Settings (environment):
 #   SUBMISSION_CONTAINER_PORT   gRPC port (read by the devkit's server; the image sets 50051)
 #   FLOWDRIVE_DEVICE            cpu | cuda | cuda:N | auto (default auto: the GPU when there is one)
-#   FLOWDRIVE_NUM_THREADS       torch CPU threads (default: unset, torch's choice); also the default OMP_NUM_THREADS
+#   FLOWDRIVE_NUM_THREADS       torch CPU threads (default: unset, the planner config's 1); also the default OMP_NUM_THREADS
 #   FLOWDRIVE_CHECKPOINT        checkpoint file (default: unset, the planner config's default checkpoint)
 #   FLOWDRIVE_CHECKPOINT_FORMAT flowdrive | official | lightning (default: unset, the planner config's default)
 #   FLOWDRIVE_OUTPUT_DIR        Hydra output folder (default /tmp/flowdrive_submission)

@@ -13,7 +13,7 @@ flow_drive_star:
   checkpoint_format: flowdrive    # flowdrive (flowdrive train) | official (released .pth) | lightning (run_training)
   mode: flowdrive_star            # flowdrive_star (guided candidates, scored) | flowdrive (one sample); sets core.mode
   device: cpu                     # cpu | cuda | cuda:N | auto
-  num_threads: null               # torch CPU threads per worker process (null: torch's default)
+  num_threads: 1                  # torch CPU threads per worker process (null: torch's default, every core)
   output_horizon_s: 8.0           # [s] returned trajectory; > 4 s is extended at constant velocity (4.0 = official)
   seed: 0                         # [-] sampling noise of step i uses seed * 1000003 + i
   random_weights: false           # true with checkpoint_path null: untrained network (smoke tests only)

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, Dict
 
 from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
+from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 
 __all__ = ["register"]
 
@@ -33,6 +34,12 @@ def register(subparsers: Any) -> None:
     mode.add_argument("--reactive", dest="reactive", action="store_true", default=None, help="IDM agents (CLS-R)")
     mode.add_argument("--non-reactive", dest="reactive", action="store_false", help="log replay (CLS-NR)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=DEFAULT_THREADS,
+        help=f"torch threads per worker process (default {DEFAULT_THREADS}; results depend on it at the 1e-8 level)",
+    )
     add_planner_arguments(parser)
     parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
     parser.add_argument("--per-scenario", action="store_true", help="also print every scenario")
@@ -53,12 +60,17 @@ def _simulate(args: argparse.Namespace) -> int:
         write_results,
     )
 
+    for name in ("workers", "threads"):
+        if getattr(args, name) < 1:
+            raise SystemExit(f"flowdrive simulate: --{name} expected an integer >= 1, got {getattr(args, name)}")
     only = None if args.types is None else [name.strip() for name in args.types.split(",") if name.strip()]
     cases, reactive = load_suite(args.suite, args.per_type, only)
     if args.reactive is not None:
         reactive = bool(args.reactive)
     tic = time.perf_counter()
-    scores = run_suite(cases, args.planner, reactive, args.workers, not args.no_progress, planner_options(args))
+    scores = run_suite(
+        cases, args.planner, reactive, args.workers, not args.no_progress, planner_options(args), args.threads
+    )
     elapsed = time.perf_counter() - tic
     mode = "reactive" if reactive else "non-reactive"
     print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}, {elapsed:.1f} s)")
@@ -69,6 +81,7 @@ def _simulate(args: argparse.Namespace) -> int:
         "reactive": reactive,
         "scenarios": len(cases),
         "seconds": round(elapsed, 1),
+        "threads": args.threads,
     }
     if args.failures:
         print("\nFirst failure of each scenario below 1, per type:")

@@ -35,6 +35,7 @@ from nuplan.planning.simulation.planner.planner_report import PlannerReport
 from nuplan.planning.simulation.trajectory.abstract_trajectory import AbstractTrajectory
 from nuplan.planning.simulation.trajectory.interpolated_trajectory import InterpolatedTrajectory
 
+from flowdrive_planner.cpu_runtime import DEFAULT_THREADS, configure_process
 from flowdrive_planner.features import FeatureConfig, build_features
 from flowdrive_planner.model import FlowDriveNet
 from flowdrive_planner.model.loading import load_network
@@ -124,7 +125,8 @@ class FlowDrivePlanner(AbstractPlanner):
         checkpoint_format: ``flowdrive``, ``official`` or ``lightning``.
         mode: ``flowdrive`` or ``flowdrive_star`` (overrides ``core.mode``).
         device: ``cpu``, ``cuda``, ``cuda:N`` or ``auto``.
-        num_threads: torch CPU threads for this process (None: leave torch's setting).
+        num_threads: torch CPU threads for this process (None: leave torch's setting); :meth:`initialize` also
+            tunes glibc's allocator (:func:`~flowdrive_planner.cpu_runtime.configure_process`).
         output_horizon_s: length [s] of the returned trajectory; beyond the core's plan (4 s) it is extended at
             constant velocity (8 s for the leaderboard's open-loop metrics; 4 s reproduces the official planner).
         seed: noise seed; step ``i`` samples with :func:`~flowdrive_planner.planning.seeding.step_seed` ``(seed, i)``.
@@ -143,7 +145,7 @@ class FlowDrivePlanner(AbstractPlanner):
         checkpoint_format: str = "flowdrive",
         mode: str = "flowdrive_star",
         device: str = "cpu",
-        num_threads: Optional[int] = None,
+        num_threads: Optional[int] = DEFAULT_THREADS,
         output_horizon_s: float = 8.0,
         seed: int = 0,
         core: Optional[Mapping[str, Any]] = None,
@@ -231,8 +233,7 @@ class FlowDrivePlanner(AbstractPlanner):
             ValueError: ``checkpoint_path`` is null without ``random_weights``.
             RuntimeError: a CUDA device was asked for but CUDA is not available.
         """
-        if self._num_threads is not None:
-            torch.set_num_threads(self._num_threads)
+        configure_process(self._num_threads)
         device = _resolve_device(self._device)
         seed = self._seed if self._random_weights else None
         net = load_planner_network(self._checkpoint_path, self._checkpoint_format, device, seed)

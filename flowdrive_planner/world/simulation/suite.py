@@ -11,7 +11,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import logging
-import os
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
+from flowdrive_planner.cpu_runtime import DEFAULT_THREADS, configure_process
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
 from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore, score_simulation, type_table
@@ -94,11 +94,9 @@ def run_case(task: Tuple[SuiteCase, str, bool, Mapping[str, str]]) -> ScenarioSc
     return score_simulation(result, scenario)
 
 
-def _init_worker(threads: int) -> None:
-    """Pool initializer: limit torch's intra-op threads of this worker process."""
-    import torch
-
-    torch.set_num_threads(threads)
+def _init_worker(threads: Optional[int]) -> None:
+    """Pool initializer: this worker's torch threads and allocator (:func:`configure_process`)."""
+    configure_process(threads)
 
 
 def run_suite(
@@ -108,15 +106,20 @@ def run_suite(
     workers: int = 1,
     progress: bool = True,
     options: Optional[Mapping[str, str]] = None,
+    threads: Optional[int] = DEFAULT_THREADS,
 ) -> List[ScenarioScore]:
-    """Scores of ``planner`` (with its ``options``) on ``cases`` (in case order), with ``workers`` processes."""
+    """Scores of ``planner`` (with its ``options``) on ``cases`` (in case order), with ``workers`` processes of
+    ``threads`` torch threads each (None: torch's default, every core in every process).
+
+    With ``workers == 1`` the cases run in this process, which is configured the same way. The per-scenario
+    results depend on the thread count (a matmul's summation order), not on ``workers``.
+    """
     tasks = [(case, planner, reactive, dict(options or {})) for case in cases]
     pool = None
     if workers > 1:
-        # Each worker gets its share of the cores: torch's default (every core in every process) oversubscribes
-        # them, and its spinning OpenMP threads then slow a pool down by more than an order of magnitude.
-        threads = max(1, (os.cpu_count() or 1) // workers)
         pool = get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(threads,))
+    else:
+        configure_process(threads)
     try:
         results: Iterator[ScenarioScore] = pool.imap(run_case, tasks) if pool is not None else map(run_case, tasks)
         return list(tqdm(results, total=len(tasks), unit="scenario", disable=not progress, desc=planner))
