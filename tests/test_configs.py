@@ -13,6 +13,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig
+from flowdrive_planner.planning.presets import compose_core_mapping, load_core_config
 from flowdrive_planner.training.config import TrainingConfig, load_training_config
 from flowdrive_planner.world.simulation.suite import load_suite, suite_path
 from tests.config_catalog import (
@@ -87,6 +88,7 @@ def test_the_catalog_sees_the_shipped_files_with_their_kinds() -> None:
     kinds = {f.relative: f.kind for f in FILES}
     expected = {
         "core/default.yaml": CORE,
+        "core/official.yaml": CORE,
         "suite/synthetic_val.yaml": SUITE,
         "suite/synthetic_test.yaml": SUITE,
         "training/paper.yaml": TRAINING,
@@ -114,8 +116,10 @@ def test_the_classification_rules() -> None:
 
 @pytest.mark.parametrize("file", _of_kind(CORE), ids=_ids(_of_kind(CORE)))
 def test_core_configs_load_with_every_value(file: ConfigFile) -> None:
-    node = _yaml(file, resolve=True)  # postprocess.dt_s and forecast.dt interpolate the top-level dt_s
-    config = CoreConfig.from_dict(node)
+    # a preset with a defaults list is composed first; postprocess.dt_s and forecast.dt interpolate dt_s
+    node = compose_core_mapping(str(file.path))
+    config = load_core_config(str(file.path))
+    assert config == CoreConfig.from_dict(node)
     assert config.mode in PLANNER_MODES
     loaded = _leaves(dataclasses.asdict(config))
     assert {key: loaded.get(key, "<missing>") for key in _leaves(node)} == _leaves(node)

@@ -82,6 +82,8 @@ def _simulate(args: argparse.Namespace) -> int:
         "scenarios": len(cases),
         "seconds": round(elapsed, 1),
         "threads": args.threads,
+        "core": args.core,
+        "core_set": list(args.core_set),
     }
     if args.failures:
         print("\nFirst failure of each scenario below 1, per type:")

@@ -1,15 +1,17 @@
 """FlowDrive (``FlowDriveCore``) behind the simulator's planner interface, for ``--planner flowdrive`` and
-``--planner flowdrive_star`` (options: ``checkpoint``, ``checkpoint_format`` = flowdrive | official, ``seed``).
+``--planner flowdrive_star`` (options: ``checkpoint``, ``checkpoint_format`` = flowdrive | official, ``seed``,
+``core`` = a planner-step preset name or YAML path, ``core_set`` = a JSON list of ``key=value`` overrides).
 Without a checkpoint the network shipped in the package is used (:mod:`flowdrive_planner.weights`)."""
 
 from __future__ import annotations
 
-from typing import Mapping, cast
+import json
+from typing import Mapping
 
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model.loading import load_network
-from flowdrive_planner.planning.candidates import PlannerMode
-from flowdrive_planner.planning.core import CoreConfig, FlowDriveCore
+from flowdrive_planner.planning.core import FlowDriveCore
+from flowdrive_planner.planning.presets import load_core_config
 from flowdrive_planner.planning.seeding import step_generator
 from flowdrive_planner.world.simulation.interface import (
     SimInput,
@@ -58,7 +60,11 @@ def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDriveSimPlan
     checkpoint_format = str(options.get("checkpoint_format", "flowdrive"))
     if checkpoint is None and checkpoint_format != "flowdrive":
         raise ValueError(f"planner {mode}: --checkpoint-format {checkpoint_format} needs --checkpoint")
+    overrides = json.loads(options.get("core_set") or "[]")
+    if not (isinstance(overrides, list) and all(isinstance(item, str) for item in overrides)):
+        raise ValueError(
+            f"planner {mode}: option core_set expected a JSON list of key=value strings, got {overrides!r}"
+        )
+    config = load_core_config(options.get("core") or "default", overrides, mode)
     net = load_network(checkpoint, checkpoint_format)
-    return FlowDriveSimPlanner(
-        FlowDriveCore(net, CoreConfig(mode=cast(PlannerMode, mode))), int(options.get("seed", 0)), mode
-    )
+    return FlowDriveSimPlanner(FlowDriveCore(net, config), int(options.get("seed", 0)), mode)

@@ -8,7 +8,6 @@ back in case order, so tables do not depend on the number of workers.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import logging
 from dataclasses import asdict, dataclass
@@ -19,6 +18,7 @@ from typing import Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
+from flowdrive_planner.config_files import config_file
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS, configure_process
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
@@ -50,15 +50,7 @@ class SuiteCase:
 
 def suite_path(name: str) -> Path:
     """The YAML of suite ``name`` ("synthetic-val" -> ``suite/synthetic_val.yaml`` in the config package)."""
-    file_name = name.replace("-", "_") + ".yaml"
-    spec = importlib.util.find_spec("flowdrive_planner.config")
-    roots = [Path(p) for p in (spec.submodule_search_locations or [])] if spec is not None else []
-    roots.append(Path(__file__).resolve().parents[2] / "config")
-    for root in roots:
-        candidate = root / "suite" / file_name
-        if candidate.is_file():
-            return candidate
-    raise ValueError(f"suite_path: no suite named {name!r} (looked for suite/{file_name} in {[str(r) for r in roots]})")
+    return config_file("suite", name)
 
 
 def load_suite(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -36,3 +37,16 @@ def test_without_a_checkpoint_flowdrive_uses_the_embedded_model() -> None:
     assert all(torch.equal(loaded[name], value) for name, value in shipped.items())
     with pytest.raises(ValueError, match="--checkpoint-format official needs --checkpoint"):
         make_planner("flowdrive", scenario, {"checkpoint_format": "official"})
+
+
+def test_core_preset_and_overrides_reach_the_planner() -> None:
+    from flowdrive_planner.world.simulation.flowdrive import FlowDriveSimPlanner
+
+    scenario = generate_scenario(2, "following_lane_with_lead")
+    options = {"core": "official", "core_set": json.dumps(["sampling.num_steps=4", "scorer.ttc_weight=1.5"])}
+    planner = make_planner("flowdrive_star", scenario, options)
+    assert isinstance(planner, FlowDriveSimPlanner)
+    config = planner.core.config
+    assert config.mode == "flowdrive_star" and config.sampling.num_steps == 4 and config.scorer.ttc_weight == 1.5
+    with pytest.raises(ValueError, match="core_set expected a JSON list"):
+        make_planner("flowdrive", scenario, {"core_set": json.dumps({"a": 1})})

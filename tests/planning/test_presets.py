@@ -1,0 +1,48 @@
+"""Planner-step presets: composition through defaults lists, dotted overrides, the mode, and their clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from flowdrive_planner.planning import CoreConfig
+from flowdrive_planner.planning.presets import compose_core_mapping, load_core_config
+
+
+def test_default_preset_is_the_dataclass_default_and_official_plans_like_it_today() -> None:
+    assert load_core_config("default") == CoreConfig()
+    # official pins the published values; while each pin equals the default the two presets are the same step
+    assert load_core_config("official") == load_core_config("default")
+
+
+def test_overrides_apply_last_with_types_and_interpolations_resolved() -> None:
+    config = load_core_config("default", ["sampling.num_steps=4", "dt_s=0.2"], mode="flowdrive")
+    assert config.sampling.num_steps == 4 and config.mode == "flowdrive"
+    assert config.postprocess.dt_s == 0.2 and config.forecast.dt == 0.2  # ${..dt_s} follows the override
+    assert config.scorer == CoreConfig().scorer
+
+
+def test_a_preset_file_composes_its_defaults_then_itself(tmp_path: Path) -> None:
+    (tmp_path / "base.yaml").write_text("sampling:\n  num_steps: 6\nscorer:\n  ttc_weight: 1.0\n")
+    (tmp_path / "mine.yaml").write_text("defaults:\n  - base\n  - _self_\nsampling:\n  num_steps: 3\n")
+    values = compose_core_mapping(str(tmp_path / "mine.yaml"))
+    assert values == {"sampling": {"num_steps": 3}, "scorer": {"ttc_weight": 1.0}}
+    config = load_core_config(str(tmp_path / "mine.yaml"))
+    assert config.sampling.num_steps == 3 and config.scorer.ttc_weight == 1.0
+    assert config.sampling.guidance == CoreConfig().sampling.guidance  # absent fields keep their defaults
+
+
+def test_bad_presets_and_overrides_fail_clearly(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no core named 'nonexistent'"):
+        load_core_config("nonexistent")
+    with pytest.raises(ValueError, match="no file"):
+        load_core_config(str(tmp_path / "absent.yaml"))
+    with pytest.raises(ValueError, match="key=value"):
+        load_core_config("default", ["sampling.num_steps"])
+    with pytest.raises(ValueError, match="unknown keys"):
+        load_core_config("default", ["sampling.num_stepz=4"])
+    (tmp_path / "a.yaml").write_text("defaults:\n  - b\n")
+    (tmp_path / "b.yaml").write_text("defaults:\n  - a\n")
+    with pytest.raises(ValueError, match="loops"):
+        load_core_config(str(tmp_path / "a.yaml"))
