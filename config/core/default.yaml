@@ -91,3 +91,15 @@ fallback:
   max_path_offset_m: 3.0              # [m] farther from the lane/route path: brake straight ahead
   max_path_heading_error_rad: 0.5     # [rad] more misaligned with the path: brake straight ahead
   heading_blend_m: 5.0                # [m] arc length over which the heading blends into the path tangent
+budget:                               # step-time guard (planning/budget.py): over budget, the next steps sample less
+  step_budget_s: null                 # [s] per-step budget; null: guard off (1.0 for the devkit submission server)
+  trigger_share: 0.8                  # [-] a step over this share of the budget: next steps one level down
+  recover_share: 0.5                  # [-] a step under this share of the budget counts towards recovery
+  recover_after_steps: 20             # [steps] this many such steps in a row: one level back up (0: never)
+  levels:                             # in order; each caps the configured values (null: keep them)
+    - noises_per_offset: 3            # first 3 longitudinal factors x 5 offsets: K = 15
+      num_steps: null
+    - noises_per_offset: 1            # K = 5 (one noise per lateral offset)
+      num_steps: null
+    - noises_per_offset: 1            # K = 5
+      num_steps: 4                    # Euler steps 8 -> 4

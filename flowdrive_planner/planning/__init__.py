@@ -6,6 +6,7 @@ Typical use: ``core = FlowDriveCore(net)`` (or ``FlowDriveCore.from_checkpoint(p
 
 from __future__ import annotations
 
+from flowdrive_planner.planning.budget import BudgetConfig, BudgetGuard, BudgetLevel, degraded_sampling
 from flowdrive_planner.planning.candidates import (
     PLANNER_MODES,
     FlowSampler,
@@ -31,6 +32,9 @@ from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer
 
 __all__ = [
     "PLANNER_MODES",
+    "BudgetConfig",
+    "BudgetGuard",
+    "BudgetLevel",
     "CandidateScorer",
     "CoreConfig",
     "FallbackConfig",
@@ -50,6 +54,7 @@ __all__ = [
     "braking_distance",
     "current_lane",
     "decode_candidates",
+    "degraded_sampling",
     "enforce_speed_bounds",
     "headings_from_motion",
     "postprocess_candidates",

@@ -12,6 +12,10 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
    metrics); FlowDrive mode skips it unless ``score_single_candidate``;
 6. select the best candidate (first maximum), apply the emergency brake, convert to the global frame.
 
+With ``budget.step_budget_s`` set, a :class:`~flowdrive_planner.planning.budget.BudgetGuard` is fed each step's
+total time and a step over its share of the budget makes the next steps sample fewer candidates or Euler steps
+(``planning/budget.py``); off by default.
+
 Any exception or non-finite value, an empty map or a missing route (unless allowed) gives a brake plan along the
 route centreline / current lane instead, with ONE logged warning; :meth:`FlowDriveCore.plan` never raises for a
 valid :class:`Scene`.
@@ -23,7 +27,7 @@ import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, FrozenSet, Literal, Mapping, Optional, Protocol, Union
+from typing import Any, Callable, Dict, FrozenSet, Literal, Mapping, Optional, Protocol, Tuple, Union
 
 import numpy as np
 import torch
@@ -33,6 +37,7 @@ from flowdrive_planner.features import FlowDriveFeatures, build_features
 from flowdrive_planner.features.normalize import StateNormalizer
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model.loading import load_network
+from flowdrive_planner.planning.budget import BudgetConfig, BudgetGuard, degraded_sampling
 from flowdrive_planner.planning.candidates import (
     FlowSampler,
     PlannerMode,
@@ -89,6 +94,7 @@ class CoreConfig:
     forecast: ForecastConfig = field(default_factory=ForecastConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -120,6 +126,7 @@ class _Progress:
     candidates: Optional[np.ndarray] = None
     outcome: Optional[ScoringOutcome] = None
     timings_ms: Dict[str, float] = field(default_factory=dict)
+    budget_level: int = 0
 
 
 class _Timer:
@@ -161,8 +168,12 @@ class FlowDriveCore:
         scorer: step 5 (default :class:`PdmCandidateScorer` with ``config.scorer/forecast/tracker``).
         device: where the network runs (default: the device of its parameters).
 
-    The core keeps the obstacles ego has overlapped across calls (PDM ignores them from then on); call
-    :meth:`reset` before a new scenario.
+    The core keeps the obstacles ego has overlapped across calls (PDM ignores them from then on) and the budget
+    guard's level (:attr:`budget`); call :meth:`reset` before a new scenario.
+
+    Raises:
+        ValueError: ``config.budget`` is on with a sampler that is not a :class:`FlowSampler` (the guard degrades
+            the sampling settings of a :class:`FlowSampler`).
     """
 
     def __init__(
@@ -191,6 +202,17 @@ class FlowDriveCore:
         )
         self.device = torch.device(device) if device is not None else _network_device(net)
         self.collided: FrozenSet[str] = frozenset()
+        self.budget = BudgetGuard(self.config.budget)
+        self._degraded_samplers: Tuple[Sampler, ...] = ()
+        if self.config.budget.enabled:
+            base = self.sampler
+            if not isinstance(base, FlowSampler):
+                raise ValueError(
+                    f"CoreConfig.budget: the budget guard degrades a FlowSampler's settings, got a sampler of type "
+                    f"{type(base).__name__} (pass no sampler or a FlowSampler, or set budget.step_budget_s: null)"
+                )
+            levels = self.config.budget.levels
+            self._degraded_samplers = tuple(FlowSampler(base.mode, degraded_sampling(base.config, lv)) for lv in levels)
 
     @classmethod
     def from_checkpoint(
@@ -210,8 +232,10 @@ class FlowDriveCore:
         return cls(net.to(device), config, device=device, **components)
 
     def reset(self) -> None:
-        """Forget the obstacles collided with so far (call at the start of a scenario)."""
+        """Forget the obstacles collided with so far and go back to budget level 0 (call at the start of a
+        scenario)."""
         self.collided = frozenset()
+        self.budget.reset()
 
     @property
     def times_s(self) -> np.ndarray:
@@ -221,17 +245,20 @@ class FlowDriveCore:
     # ----------------------------------------------------------------------------------------------------------------
     def plan(self, scene: Scene, generator: Optional[torch.Generator] = None) -> Plan:
         """One planning step (module docstring). ``generator`` seeds the sampling noise (a CPU generator gives
-        the same noise on every device). Never raises for a valid ``scene``: failures give a brake plan."""
+        the same noise on every device). Never raises for a valid ``scene``: failures give a brake plan. The step's
+        total time feeds the budget guard, which sets the sampling level of the next step."""
         if not isinstance(scene, Scene):
             raise ValueError(f"FlowDriveCore.plan: scene: expected a Scene, got {type(scene).__name__}")
         start = time.perf_counter()
-        progress = _Progress()
+        progress = _Progress(budget_level=self.budget.level)
         try:
             plan = self._plan(scene, generator, progress)
         except Exception as error:  # never let a planning failure escape: brake instead
             reason = str(error) if isinstance(error, _PlanningError) else f"{type(error).__name__}: {error}"
             plan = self._fallback_plan(scene, reason, progress)
-        plan.timings_ms["total"] = (time.perf_counter() - start) * 1e3
+        total_s = time.perf_counter() - start
+        plan.timings_ms["total"] = total_s * 1e3
+        self.budget.update(total_s)
         return plan
 
     def _plan(self, scene: Scene, generator: Optional[torch.Generator], progress: _Progress) -> Plan:
@@ -253,7 +280,9 @@ class FlowDriveCore:
             with timer("encode"):
                 context = self.net.encode(features)
             with timer("sample"):
-                normalized = self.sampler(self.net, context, generator)
+                level = progress.budget_level
+                sampler = self.sampler if level == 0 else self._degraded_samplers[level - 1]
+                normalized = sampler(self.net, context, generator)
         with timer("postprocess"):
             expected = (1, config.horizon_steps, 4)
             if normalized.dim() != 4 or (normalized.shape[0], *normalized.shape[2:]) != expected:
@@ -316,6 +345,7 @@ class FlowDriveCore:
             candidates=candidates,
             timings_ms=progress.timings_ms,
             emergency_brake=emergency,
+            budget_level=progress.budget_level,
         )
 
     def _fallback_plan(self, scene: Scene, reason: str, progress: _Progress) -> Plan:
@@ -351,4 +381,5 @@ class FlowDriveCore:
             timings_ms=progress.timings_ms,
             fallback=True,
             fallback_reason=reason,
+            budget_level=progress.budget_level,
         )

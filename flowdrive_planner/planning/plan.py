@@ -9,7 +9,7 @@ import numpy as np
 
 from flowdrive_planner.geometry import global_to_local_poses
 from flowdrive_planner.scoring import MetricBreakdown
-from flowdrive_planner.validation import check_array
+from flowdrive_planner.validation import check_array, check_int
 
 __all__ = ["Plan"]
 
@@ -34,6 +34,8 @@ class Plan:
         fallback: True when a failure or a non-finite value replaced the plan by a brake plan.
         fallback_reason: what went wrong (None unless ``fallback``).
         emergency_brake: True when the scorer's emergency brake replaced the chosen candidate.
+        budget_level: the budget guard's sampling level of this step (0: the configured sampling; ``i``: the
+            core's ``budget.levels[i - 1]``, fewer candidates or Euler steps).
     """
 
     poses: np.ndarray
@@ -48,8 +50,10 @@ class Plan:
     fallback: bool = False
     fallback_reason: Optional[str] = None
     emergency_brake: bool = False
+    budget_level: int = 0
 
     def __post_init__(self) -> None:
+        check_int("Plan.budget_level", self.budget_level, minimum=0)
         poses = check_array("Plan.poses", self.poses, (None, 3))
         if poses.shape[0] < 2:
             raise ValueError(f"Plan.poses: expected shape [T+1 >= 2, 3], got {list(poses.shape)}")
