@@ -2,8 +2,9 @@
 tables.
 
 A suite lists scenario types and a seed offset; case ``k`` of type ``i`` is the scenario of seed
-``seed_offset + 1000 * i + k`` generated with that type. Cases run in a process pool (``workers``); results come
-back in case order, so tables do not depend on the number of workers.
+``seed_offset + 1000 * i + k`` generated with that type. Cases run on ``workers`` processes of a local process pool
+or of Ray (``backend``, :mod:`flowdrive_planner.world.parallel`); results come back in case order, so tables depend
+on neither the backend nor the number of workers.
 """
 
 from __future__ import annotations
@@ -11,15 +12,16 @@ from __future__ import annotations
 import importlib.util
 import json
 import logging
+from contextlib import closing
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
-from typing import Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from flowdrive_planner.cpu_runtime import DEFAULT_THREADS, configure_process
+from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
+from flowdrive_planner.world.parallel import map_tasks
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
 from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore, score_simulation, type_table
@@ -86,17 +88,12 @@ def load_suite(
 
 
 def run_case(task: Tuple[SuiteCase, str, bool, Mapping[str, str]]) -> ScenarioScore:
-    """Generate, simulate and score one case (a picklable top-level function for the pool)."""
+    """Generate, simulate and score one case (a picklable top-level function for the workers)."""
     case, planner_name, reactive, options = task
     scenario = generate_scenario(case.seed, case.scenario_type)
     planner = make_planner(planner_name, scenario, options)
     result = run_scenario(scenario, planner, SimulationConfig(reactive=reactive))
     return score_simulation(result, scenario)
-
-
-def _init_worker(threads: Optional[int]) -> None:
-    """Pool initializer: this worker's torch threads and allocator (:func:`configure_process`)."""
-    configure_process(threads)
 
 
 def run_suite(
@@ -107,26 +104,24 @@ def run_suite(
     progress: bool = True,
     options: Optional[Mapping[str, str]] = None,
     threads: Optional[int] = DEFAULT_THREADS,
+    backend: str = "pool",
+    ray_address: Optional[str] = None,
 ) -> List[ScenarioScore]:
     """Scores of ``planner`` (with its ``options``) on ``cases`` (in case order), with ``workers`` processes of
     ``threads`` torch threads each (None: torch's default, every core in every process).
 
-    With ``workers == 1`` the cases run in this process, which is configured the same way. The per-scenario
-    results depend on the thread count (a matmul's summation order), not on ``workers``.
+    ``backend`` is ``"pool"`` (a local process pool; with ``workers == 1`` the cases run in this process, which is
+    configured the same way) or ``"ray"`` (Ray tasks, on the cluster at ``ray_address`` or a local Ray;
+    :func:`~flowdrive_planner.world.parallel.map_tasks`). The per-scenario results depend on the thread count (a
+    matmul's summation order), not on ``workers`` or ``backend``.
+
+    Raises:
+        ValueError: ``workers`` below 1 or an unknown ``backend``.
+        ImportError: ``backend="ray"`` without Ray installed.
     """
     tasks = [(case, planner, reactive, dict(options or {})) for case in cases]
-    pool = None
-    if workers > 1:
-        pool = get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(threads,))
-    else:
-        configure_process(threads)
-    try:
-        results: Iterator[ScenarioScore] = pool.imap(run_case, tasks) if pool is not None else map(run_case, tasks)
+    with closing(map_tasks(run_case, tasks, workers, backend, threads, ray_address)) as results:
         return list(tqdm(results, total=len(tasks), unit="scenario", disable=not progress, desc=planner))
-    finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
 
 
 def format_tables(scores: Sequence[ScenarioScore], per_scenario: bool = False) -> str:

@@ -1,8 +1,9 @@
 """Dataset export: planning instants of generated scenarios -> FlowDrive features (the one feature path) + the
 expert's 4 s future + the scenario type, in sharded float32 ``.npz`` files with a JSON index.
 
-Shard ``k`` holds the scenarios with seeds ``first_seed + k * scenarios_per_shard ...`` and is computed on its own,
-so the files do not depend on the number of workers. Archives are written with fixed zip timestamps, hence the
+Shard ``k`` holds the scenarios with seeds ``first_seed + k * scenarios_per_shard ...`` and is computed on its own
+(on a worker of a local process pool or of Ray, :mod:`flowdrive_planner.world.parallel`), so the files depend on
+neither the backend nor the number of workers. Archives are written with fixed zip timestamps, hence the
 same settings give byte-identical files.
 """
 
@@ -12,10 +13,10 @@ import json
 import logging
 import os
 import zipfile
+from contextlib import closing
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
-from typing import Dict, Iterator, List, Mapping, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 from tqdm import tqdm
@@ -27,6 +28,7 @@ from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.geometry import global_to_local_poses
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.validation import check_fields, check_int, check_positive
+from flowdrive_planner.world.parallel import Backend, map_tasks
 from flowdrive_planner.world.synthetic.scenario import Scenario
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
@@ -58,8 +60,10 @@ class ExportConfig:
         instant_stride_s: spacing of the planning instants within a scenario [s].
         first_instant_s / last_instant_s: scenario times [s] of the first and last instant (the last one must
             leave ``FUTURE_STEPS`` logged frames).
-        workers: worker processes (1 = in-process).
+        workers: worker processes (1 = in-process with the pool backend).
         features: the feature settings.
+        backend: ``"pool"`` (a local process pool) or ``"ray"`` (Ray tasks; the ``ray`` extra).
+        ray_address: the Ray cluster to connect to (None: an initialized or a new local Ray).
     """
 
     num_scenarios: int
@@ -70,6 +74,8 @@ class ExportConfig:
     last_instant_s: float = 11.0
     workers: int = 1
     features: FeatureConfig = field(default_factory=FeatureConfig)
+    backend: Backend = "pool"
+    ray_address: Optional[str] = None
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -142,12 +148,10 @@ def export_dataset(output: Path, config: ExportConfig, progress: bool = True) ->
         tasks.append((config.first_seed + first, count, config))
     shards: List[Dict[str, object]] = []
     type_counts: Dict[str, int] = {}
+    # Features are numpy (torch only wraps them): the workers keep torch's thread setting.
+    results = map_tasks(_shard, tasks, config.workers, config.backend, threads=None, ray_address=config.ray_address)
     bar = tqdm(total=config.num_scenarios, unit="scenario", disable=not progress, desc="generate")
-    pool = get_context("spawn").Pool(config.workers) if config.workers > 1 else None
-    try:
-        results: Iterator[Tuple[Dict[str, np.ndarray], int]] = (
-            pool.imap(_shard, tasks) if pool is not None else map(_shard, tasks)
-        )
+    with closing(results), bar:
         for shard, ((arrays, count), task) in enumerate(zip(results, tasks)):
             name = f"shard_{shard:05d}.npz"
             write_npz(output / name, arrays)
@@ -163,11 +167,6 @@ def export_dataset(output: Path, config: ExportConfig, progress: bool = True) ->
                 }
             )
             bar.update(count)
-    finally:
-        bar.close()
-        if pool is not None:
-            pool.close()
-            pool.join()
     index = {
         "format": FORMAT,
         "num_samples": sum(int(s["num_samples"]) for s in shards),  # type: ignore[call-overload]

@@ -50,3 +50,5 @@ def test_bad_export_config_raises() -> None:
         ExportConfig(num_scenarios=0)
     with pytest.raises(ValueError, match="last_instant_s"):
         ExportConfig(num_scenarios=1, last_instant_s=12.0)
+    with pytest.raises(ValueError, match="ExportConfig.backend"):
+        ExportConfig(num_scenarios=1, backend="dask")  # type: ignore[arg-type]
