@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any, List, Tuple
 
+from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
+
 __all__ = ["register"]
 
 STAGES = ("train", "evaluate", "report", "all")
@@ -29,6 +31,7 @@ def _run(args: argparse.Namespace) -> int:
     from flowdrive_planner.training.ablation import AblationPlan, evaluate, evaluations, render_report, train_strategy
     from flowdrive_planner.training.config import load_training_config
 
+    check_backend_arguments(args)
     overrides: List[str] = list(args.overrides)
     if args.data is not None:
         overrides.append(f"data.path={args.data}")
@@ -44,6 +47,8 @@ def _run(args: argparse.Namespace) -> int:
         per_type=args.per_type,
         workers=args.workers,
         planner_seed=args.planner_seed,
+        backend=args.backend,
+        ray_address=args.ray_address,
     )
     if args.stage in ("train", "all"):
         for strategy in plan.strategies:
@@ -83,7 +88,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--modes", default="flowdrive,flowdrive_star", help="planner modes evaluated")
     parser.add_argument("--agents", default="nr,r", help="nr (log replay), r (IDM agents) or both (default)")
     parser.add_argument("--per-type", type=int, default=None, help="only the first N suite scenarios of each type")
-    parser.add_argument("--workers", type=int, default=1, help="simulation worker processes (default 1)")
+    add_backend_arguments(parser, "simulation worker processes")
     parser.add_argument("--planner-seed", type=int, default=0, help="sampling-noise seed of the planners")
     parser.add_argument("--no-baseline", action="store_true", help="skip the constant-velocity evaluations")
     parser.add_argument("--report", type=Path, default=None, help="write the Markdown report here (default stdout)")

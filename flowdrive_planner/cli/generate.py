@@ -7,6 +7,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
+
 __all__ = ["register"]
 
 
@@ -23,7 +25,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--first-seed", type=int, default=0, help="seed of the first scenario (default 0)")
     parser.add_argument("--scenarios-per-shard", type=int, default=16, help="scenarios per shard (default 16)")
     parser.add_argument("--stride", type=float, default=1.0, help="spacing of planning instants [s] (default 1)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    add_backend_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=_generate)
 
@@ -34,6 +36,7 @@ def _generate(args: argparse.Namespace) -> int:
     from flowdrive_planner.world.simulation.suite import suite_path
     from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset, read_index
 
+    check_backend_arguments(args)
     offset = int(OmegaConf.load(suite_path("synthetic-val")).seed_offset)
     if args.first_seed < 0 or args.first_seed + args.num_scenarios > offset:
         raise ValueError(
@@ -46,6 +49,8 @@ def _generate(args: argparse.Namespace) -> int:
         scenarios_per_shard=args.scenarios_per_shard,
         instant_stride_s=args.stride,
         workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
     )
     tic = time.perf_counter()
     index = read_index(export_dataset(args.output, config, progress=not args.no_progress))

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any, Dict
 
+from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
 from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 
@@ -33,7 +34,7 @@ def register(subparsers: Any) -> None:
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--reactive", dest="reactive", action="store_true", default=None, help="IDM agents (CLS-R)")
     mode.add_argument("--non-reactive", dest="reactive", action="store_false", help="log replay (CLS-NR)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    add_backend_arguments(parser)
     parser.add_argument(
         "--threads",
         type=int,
@@ -60,16 +61,24 @@ def _simulate(args: argparse.Namespace) -> int:
         write_results,
     )
 
-    for name in ("workers", "threads"):
-        if getattr(args, name) < 1:
-            raise SystemExit(f"flowdrive simulate: --{name} expected an integer >= 1, got {getattr(args, name)}")
+    check_backend_arguments(args)
+    if args.threads < 1:
+        raise SystemExit(f"flowdrive simulate: --threads expected an integer >= 1, got {args.threads}")
     only = None if args.types is None else [name.strip() for name in args.types.split(",") if name.strip()]
     cases, reactive = load_suite(args.suite, args.per_type, only)
     if args.reactive is not None:
         reactive = bool(args.reactive)
     tic = time.perf_counter()
     scores = run_suite(
-        cases, args.planner, reactive, args.workers, not args.no_progress, planner_options(args), args.threads
+        cases,
+        args.planner,
+        reactive,
+        args.workers,
+        not args.no_progress,
+        planner_options(args),
+        args.threads,
+        backend=args.backend,
+        ray_address=args.ray_address,
     )
     elapsed = time.perf_counter() - tic
     mode = "reactive" if reactive else "non-reactive"

@@ -22,6 +22,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, cast
 
 from flowdrive_planner.training.balancing import BALANCE_STRATEGIES, BalanceStrategy
 from flowdrive_planner.training.config import TrainingConfig
+from flowdrive_planner.world.parallel import BACKENDS
 
 __all__ = [
     "EVAL_MODES",
@@ -42,7 +43,9 @@ STRATEGY_LABELS = {"none": "FlowDrive⁻ (no balancing)", "scenario": "scenario-
 @dataclass(frozen=True)
 class AblationPlan:
     """What to train and evaluate: ``root`` folder, the shared training ``config`` (its ``data.balance`` is
-    replaced per strategy), the strategies, the planner modes, the reactivity settings and the suite subset."""
+    replaced per strategy), the strategies, the planner modes, the reactivity settings, the suite subset and the
+    simulation workers: ``workers`` processes of ``backend`` "pool" or "ray" (at ``ray_address``), as in
+    :func:`~flowdrive_planner.world.parallel.map_tasks`."""
 
     root: Path
     config: TrainingConfig
@@ -53,6 +56,8 @@ class AblationPlan:
     per_type: Optional[int] = None
     workers: int = 1
     planner_seed: int = 0
+    backend: str = "pool"
+    ray_address: Optional[str] = None
 
     def __post_init__(self) -> None:
         bad = [s for s in self.strategies if s not in BALANCE_STRATEGIES]
@@ -70,6 +75,8 @@ class AblationPlan:
             raise ValueError(f"AblationPlan.per_type: expected >= 1 or None, got {self.per_type}")
         if self.workers < 1:
             raise ValueError(f"AblationPlan.workers: expected >= 1, got {self.workers}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"AblationPlan.backend: expected one of {list(BACKENDS)}, got {self.backend!r}")
 
     def run_dir(self, strategy: str) -> Path:
         """The training folder of ``strategy``."""
@@ -143,7 +150,16 @@ def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Pat
         options["checkpoint"] = str(model)
     cases, _ = load_suite(plan.suite, plan.per_type)
     tic = time.perf_counter()
-    scores = run_suite(cases, item.planner, item.reactive, plan.workers, progress, options)
+    scores = run_suite(
+        cases,
+        item.planner,
+        item.reactive,
+        plan.workers,
+        progress,
+        options,
+        backend=plan.backend,
+        ray_address=plan.ray_address,
+    )
     seconds = round(time.perf_counter() - tic, 1)
     meta: Dict[str, object] = {
         "planner": item.planner,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -49,6 +50,26 @@ def test_generate_simulate_render(tmp_path: Path, capsys: pytest.CaptureFixture)
         ["render", "--seed", "2", "--time", "1.0", "--planner", "expert", "--output", str(tmp_path / "x.png")]
     )
     assert args.func(args) == 0 and (tmp_path / "x.png").stat().st_size > 10_000
+
+
+def test_backend_options_default_to_the_pool_and_ray_without_ray_names_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    for command in (["simulate"], ["generate", "--output", str(tmp_path)]):
+        args = _parse(command)
+        assert (args.workers, args.backend, args.ray_address) == (1, "pool", None)
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` fails, installed or not
+    for command in (["simulate"], ["generate", "--output", str(tmp_path)]):
+        args = _parse([*command, "--backend", "ray", "--workers", "2"])
+        with pytest.raises(SystemExit, match=r'flowdrive .*: .*pip install "flowdrive-planner\[ray\]"'):
+            args.func(args)
+        args = _parse([*command, "--ray-address", "auto"])
+        with pytest.raises(SystemExit, match="--ray-address needs --backend ray"):
+            args.func(args)
+        args = _parse([*command, "--workers", "0"])
+        with pytest.raises(SystemExit, match="--workers expected an integer >= 1"):
+            args.func(args)
+    assert not list(tmp_path.iterdir())  # refused before writing anything
 
 
 def test_generate_refuses_suite_seeds(tmp_path: Path) -> None:

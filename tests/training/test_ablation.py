@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, List, Sequence
+from typing import Any, List, Optional, Sequence, Tuple
 
 import pytest
 import torch
@@ -54,6 +55,7 @@ def test_strategies_share_everything_but_the_balance_and_the_folder(tmp_path: Pa
         ("modes", ("pdm",), "modes"),
         ("reactive", (), "reactive"),
         ("per_type", 0, "per_type"),
+        ("backend", "dask", "backend"),
     ],
 )
 def test_bad_plans_are_rejected_naming_the_field(tmp_path: Path, field: str, value: Any, message: str) -> None:
@@ -81,7 +83,7 @@ def test_training_writes_a_model_once_and_a_second_call_reuses_it(exported_datas
     assert "(2 steps of 4 samples)" in render_report(other, [])  # the run's settings, not the report command's
 
 
-def _fake_run_suite(calls: List[str]):  # type: ignore[no-untyped-def]
+def _fake_run_suite(calls: List[str], backends: List[Tuple[str, Optional[str]]]):  # type: ignore[no-untyped-def]
     def run(
         cases: Sequence[SuiteCase],
         planner: str,
@@ -89,10 +91,14 @@ def _fake_run_suite(calls: List[str]):  # type: ignore[no-untyped-def]
         workers: int = 1,
         progress: bool = True,
         options: Any = None,
+        threads: Optional[int] = 1,
+        backend: str = "pool",
+        ray_address: Optional[str] = None,
     ) -> List[ScenarioScore]:
         checkpoint = (options or {}).get("checkpoint")
         strategy = None if checkpoint is None else Path(checkpoint).parent.name
         calls.append(f"{planner}:{strategy}:{reactive}")
+        backends.append((backend, ray_address))
         value = FAKE[(planner, strategy)]
         return [
             ScenarioScore(f"t{c.seed}", c.scenario_type, planner, reactive, dict.fromkeys(METRIC_NAMES, 1.0), value)
@@ -104,8 +110,10 @@ def _fake_run_suite(calls: List[str]):  # type: ignore[no-untyped-def]
 
 def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls: List[str] = []
-    monkeypatch.setattr(suite_module, "run_suite", _fake_run_suite(calls))
+    backends: List[Tuple[str, Optional[str]]] = []
+    monkeypatch.setattr(suite_module, "run_suite", _fake_run_suite(calls, backends))
     plan = _plan(tmp_path, strategies=("none", "cluster"), modes=("flowdrive",), reactive=(False,), per_type=1)
+    plan = replace(plan, backend="ray", ray_address="ray://head:10001")  # passed through; the fake needs no Ray
     for strategy in plan.strategies:
         (tmp_path / strategy).mkdir()
         (tmp_path / strategy / "model.pt").write_bytes(b"")
@@ -122,6 +130,7 @@ def test_evaluations_are_kept_and_the_report_shows_their_means(tmp_path: Path, m
     ]
     evaluate(plan, items[1], progress=False)  # exists: not run again
     assert calls == ["constant_velocity:None:False", "flowdrive:none:False", "flowdrive:cluster:False"]
+    assert backends == [("ray", "ray://head:10001")] * 3
     stored = json.loads(paths[2].read_text())
     assert stored["meta"]["scenarios"] == 15 and stored["types"]["all"]["score"] == pytest.approx(0.75)
     report = render_report(plan, ["flowdrive ablation --root R"])
