@@ -59,6 +59,7 @@ def _simulate(args: argparse.Namespace) -> int:
         run_suite,
         write_results,
     )
+    from flowdrive_planner.world.simulation.timing import timing_table
 
     for name in ("workers", "threads"):
         if getattr(args, name) < 1:
@@ -83,9 +84,12 @@ def _simulate(args: argparse.Namespace) -> int:
         "seconds": round(elapsed, 1),
         "threads": args.threads,
     }
+    payload = results_payload(scores, meta)
+    print("\nPlanner step time per type (wall ms per call: median over scenarios of their median and p95):")
+    print(timing_table(payload))
     if args.failures:
         print("\nFirst failure of each scenario below 1, per type:")
-        print(failure_table(results_payload(scores, meta)))
+        print(failure_table(payload))
     if args.output is not None:
         write_results(args.output, scores, meta)
     return 0

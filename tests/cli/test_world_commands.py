@@ -44,7 +44,11 @@ def test_generate_simulate_render(tmp_path: Path, capsys: pytest.CaptureFixture)
     out = capsys.readouterr().out
     assert "stopping_with_lead" in out
     assert "| type | n | < 1 | rear |" in out and "| stopping_with_lead | 1 | 1 | 1 |" in out
-    assert json.loads((tmp_path / "scores.json").read_text())["meta"]["planner"] == "constant_velocity"
+    assert "| type | n | step ms median | step ms p95 | planner CPU s / simulated s |" in out
+    assert "| stopping_with_lead | 1 |" in out.split("Planner step time per type")[1]
+    results = json.loads((tmp_path / "scores.json").read_text())
+    assert results["meta"]["planner"] == "constant_velocity"
+    assert results["scenarios"][0]["planner_timing"]["steps"] == 150
     args = _parse(
         ["render", "--seed", "2", "--time", "1.0", "--planner", "expert", "--output", str(tmp_path / "x.png")]
     )

@@ -3,14 +3,16 @@
 log or driven by IDM.
 
 Each step: build the scene (2 s of ego and agent history, current lights), ask the planner, interpolate its
-trajectory at 0.1 s, track it for one step from the true ego state, advance the agents.
+trajectory at 0.1 s, track it for one step from the true ego state, advance the agents. The wall and CPU time
+of every planner call and the wall time of every step are recorded (:mod:`~flowdrive_planner.world.simulation.timing`
+summarizes them).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -67,7 +69,11 @@ class SimulationResult:
         ego: ``[S+1, 11]`` simulated ego states (StateIndex order).
         agents: agent tracks over the ``S+1`` frames.
         plans: the planned trajectories (empty unless recorded).
-        planner_time_s: ``[S]`` wall time of each planner call [s].
+        planner_time_s: ``[S]`` wall time of each planner call [s] (``time.perf_counter``).
+        planner_cpu_time_s: ``[S]`` process CPU time of each planner call [s] (``time.process_time``: every thread
+            of the process, so above the wall time with several torch threads); None when not measured.
+        step_time_s: ``[S]`` wall time of each whole closed-loop step [s] (scene building, the planner call,
+            tracking, agents); None when not measured.
     """
 
     token: str
@@ -79,6 +85,8 @@ class SimulationResult:
     agents: AgentTracks
     plans: Tuple[SimTrajectory, ...]
     planner_time_s: np.ndarray
+    planner_cpu_time_s: Optional[np.ndarray] = None
+    step_time_s: Optional[np.ndarray] = None
 
 
 def _ego_history(states: np.ndarray, times: np.ndarray, scenario: Scenario) -> EgoState:
@@ -107,7 +115,10 @@ def run_scenario(
     offsets = np.arange(config.reference_poses) * STEP_S
     plans: List[SimTrajectory] = []
     timings = np.zeros(config.steps)
+    cpu_timings = np.zeros(config.steps)
+    step_timings = np.zeros(config.steps)
     for iteration in range(config.steps):
+        step_tic = time.perf_counter()
         index = start + iteration
         first = max(0, index - HISTORY_FRAMES + 1)
         now = float(scenario.time_s[index])
@@ -119,15 +130,17 @@ def run_scenario(
             traffic_lights=scenario.traffic_lights(index),
             route_roadblock_ids=scenario.route_roadblock_ids,
         )
-        tic = time.perf_counter()
+        tic, cpu_tic = time.perf_counter(), time.process_time()
         trajectory = planner.compute_trajectory(SimInput(iteration, now, scene, states[index].copy()))
         timings[iteration] = time.perf_counter() - tic
+        cpu_timings[iteration] = time.process_time() - cpu_tic
         if config.record_plans:
             plans.append(trajectory)
         reference = trajectory.interpolate(now + offsets)
         tracked = simulate(reference[None], states[index], scenario.vehicle, STEP_S, config.tracker)
         agents.step(index, states[index])
         states[index + 1] = tracked[0, 1]
+        step_timings[iteration] = time.perf_counter() - step_tic
     return SimulationResult(
         token=scenario.token,
         scenario_type=scenario.scenario_type,
@@ -138,6 +151,8 @@ def run_scenario(
         agents=_full_window(agents, start, end),
         plans=tuple(plans),
         planner_time_s=timings,
+        planner_cpu_time_s=cpu_timings,
+        step_time_s=step_timings,
     )
 
 

@@ -33,6 +33,7 @@ from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.simulation.closed_loop import SimulationResult
 from flowdrive_planner.world.simulation.failures import Infraction, MetricFrames, first_infraction, scenario_infractions
+from flowdrive_planner.world.simulation.timing import PlannerTiming, planner_timing
 from flowdrive_planner.world.synthetic.path import ReferencePath
 from flowdrive_planner.world.synthetic.scenario import Scenario
 
@@ -77,7 +78,8 @@ class ScenarioScore:
     """The score of one simulated scenario: ``metrics`` (name -> value, :data:`METRIC_NAMES`) and ``score``;
     ``events`` lists at-fault collisions as ``(track id, CollisionType name, time [s])``; ``infractions`` every
     infraction in time order and ``failure`` the first one when the score is below 1
-    (:mod:`~flowdrive_planner.world.simulation.failures`)."""
+    (:mod:`~flowdrive_planner.world.simulation.failures`); ``planner_timing`` the planner's step times
+    (:mod:`~flowdrive_planner.world.simulation.timing`; not compared: equal scores of two runs compare equal)."""
 
     token: str
     scenario_type: str
@@ -88,6 +90,7 @@ class ScenarioScore:
     events: Tuple[Tuple[str, str, float], ...] = ()
     failure: Optional[Infraction] = None
     infractions: Tuple[Infraction, ...] = ()
+    planner_timing: Optional[PlannerTiming] = field(default=None, compare=False)
 
 
 def _abs_bearing(states: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -356,6 +359,7 @@ def score_simulation(
         tuple(events),
         first_infraction(infractions) if score < 1.0 else None,
         infractions,
+        planner_timing(result.planner_time_s, result.planner_cpu_time_s),
     )
 
 

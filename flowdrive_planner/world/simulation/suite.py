@@ -146,7 +146,7 @@ def format_tables(scores: Sequence[ScenarioScore], per_scenario: bool = False) -
 
 def results_payload(scores: Sequence[ScenarioScore], meta: Dict[str, object]) -> Dict[str, object]:
     """The results as written to JSON: the settings, the per-type table and every scenario's fields (metrics,
-    events, failure, infractions)."""
+    events, failure, infractions, planner_timing)."""
     return {"meta": meta, "types": type_table(scores), "scenarios": [asdict(item) for item in scores]}
 
 
