@@ -28,8 +28,10 @@ from flowdrive_planner.planning.postprocess import (
     smooth_poses,
 )
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
+from flowdrive_planner.planning.stages import CORE_STAGES, stage_series
 
 __all__ = [
+    "CORE_STAGES",
     "PLANNER_MODES",
     "CandidateScorer",
     "CoreConfig",
@@ -56,4 +58,5 @@ __all__ = [
     "segment_speeds",
     "smooth_poses",
     "speed_limit_at_ego",
+    "stage_series",
 ]

@@ -4,7 +4,7 @@ Without a checkpoint the network shipped in the package is used (:mod:`flowdrive
 
 from __future__ import annotations
 
-from typing import Mapping, cast
+from typing import Dict, List, Mapping, cast
 
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model.loading import load_network
@@ -28,12 +28,18 @@ class FlowDriveSimPlanner(SimPlanner):
         core: the planning core (reset at ``initialize``).
         seed: noise seed of the scenario.
         label: name in tables.
+
+    Attributes:
+        stage_timings_ms: per call since ``initialize``, the core's ``Plan.timings_ms`` (stage -> wall ms;
+            :data:`~flowdrive_planner.planning.stages.CORE_STAGES` and ``total``;
+            :func:`~flowdrive_planner.planning.stages.stage_series` makes per-stage arrays of them).
     """
 
     def __init__(self, core: FlowDriveCore, seed: int = 0, label: str = "flowdrive") -> None:
         self.core = core
         self.seed = int(seed)
         self.label = label
+        self.stage_timings_ms: List[Dict[str, float]] = []
 
     def name(self) -> str:
         return self.label
@@ -41,10 +47,12 @@ class FlowDriveSimPlanner(SimPlanner):
     def initialize(self, initialization: SimSetup) -> None:
         del initialization
         self.core.reset()
+        self.stage_timings_ms = []
 
     def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         generator = step_generator(self.seed, planner_input.iteration)
         plan = self.core.plan(planner_input.scene, generator)
+        self.stage_timings_ms.append(plan.timings_ms)
         candidates = None
         if plan.candidates is not None:
             candidates = local_to_global_poses(plan.candidates, planner_input.scene.ego.pose)
