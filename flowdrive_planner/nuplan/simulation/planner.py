@@ -10,7 +10,8 @@ constant velocity).
   the workers with pickle); the network is loaded in :meth:`FlowDrivePlanner.initialize` and cached per process.
 - ``requires_scenario = False``: the planner sees only what a submission sees.
 - :meth:`FlowDrivePlanner.compute_planner_trajectory` never raises: a failure gives a brake plan and one warning.
-- :meth:`FlowDrivePlanner.generate_planner_report` adds per-step conversion and planning times and fallback flags.
+- :meth:`FlowDrivePlanner.generate_planner_report` adds per-step conversion and planning times, fallback flags and
+  the core's stage times (``encode_runtimes``, ``sample_runtimes``, ``score_runtimes``, ...).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import functools
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Type
 
@@ -45,12 +46,15 @@ from flowdrive_planner.nuplan.simulation.trajectory import extend_constant_veloc
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.fallback import brake_plan
 from flowdrive_planner.planning.seeding import step_generator
+from flowdrive_planner.planning.stages import CORE_STAGES
 
-__all__ = ["FlowDrivePlanner", "FlowDrivePlannerReport", "load_planner_network"]
+__all__ = ["STAGE_REPORT_FIELDS", "FlowDrivePlanner", "FlowDrivePlannerReport", "load_planner_network"]
 
 LOG = logging.getLogger(__name__)
 
 CHECKPOINT_FORMATS = ("flowdrive", "official", "lightning")
+STAGE_REPORT_FIELDS: Dict[str, str] = {stage: stage.replace(".", "_") + "_runtimes" for stage in CORE_STAGES}
+"""Core stage (``Plan.timings_ms`` key) -> its :class:`FlowDrivePlannerReport` field."""
 
 
 def load_planner_network(
@@ -107,11 +111,25 @@ class FlowDrivePlannerReport(PlannerReport):
         scene_conversion_runtimes: devkit input -> Scene per step [s].
         planning_runtimes: FlowDriveCore.plan per step [s] (features, network, scoring).
         fallback_flags: 1.0 where the step returned a brake plan (failure or degraded input), else 0.0.
+        route_runtimes ... select_runtimes: the core's stages per step [s] (``Plan.timings_ms``, one field per
+            :data:`~flowdrive_planner.planning.stages.CORE_STAGES` entry, dots as underscores:
+            :data:`STAGE_REPORT_FIELDS`); 0.0 where the step did not run the stage (FlowDrive mode scores
+            nothing, a fallback stops at the failing stage, a step that failed before the core ran has 0.0 in all).
     """
 
     scene_conversion_runtimes: List[float]
     planning_runtimes: List[float]
     fallback_flags: List[float]
+    route_runtimes: List[float] = field(default_factory=list)
+    features_runtimes: List[float] = field(default_factory=list)
+    encode_runtimes: List[float] = field(default_factory=list)
+    sample_runtimes: List[float] = field(default_factory=list)
+    postprocess_runtimes: List[float] = field(default_factory=list)
+    score_runtimes: List[float] = field(default_factory=list)
+    score_context_runtimes: List[float] = field(default_factory=list)
+    score_track_runtimes: List[float] = field(default_factory=list)
+    score_metrics_runtimes: List[float] = field(default_factory=list)
+    select_runtimes: List[float] = field(default_factory=list)
 
 
 class FlowDrivePlanner(AbstractPlanner):
@@ -194,6 +212,7 @@ class FlowDrivePlanner(AbstractPlanner):
         self._conversion_runtimes: List[float] = []
         self._planning_runtimes: List[float] = []
         self._fallback_flags: List[float] = []
+        self._stage_runtimes: Dict[str, List[float]] = {stage: [] for stage in CORE_STAGES}
 
     def __getstate__(self) -> Dict[str, Any]:
         """Only the settings travel (call :meth:`initialize` after unpickling)."""
@@ -201,6 +220,7 @@ class FlowDrivePlanner(AbstractPlanner):
         for name in ("_core", "_converter", "_initialization"):
             state[name] = None
         state["_conversion_runtimes"], state["_planning_runtimes"], state["_fallback_flags"] = [], [], []
+        state["_stage_runtimes"] = {stage: [] for stage in CORE_STAGES}
         return state
 
     def __setstate__(self, state: Dict[str, Any]) -> None:
@@ -243,6 +263,7 @@ class FlowDrivePlanner(AbstractPlanner):
         self._converter = SceneConverter(self._conversion_config)
         self._initialization = initialization
         self._conversion_runtimes, self._planning_runtimes, self._fallback_flags = [], [], []
+        self._stage_runtimes = {stage: [] for stage in CORE_STAGES}
 
     def compute_planner_trajectory(self, current_input: PlannerInput) -> AbstractTrajectory:
         """Inherited: one planning step. Never raises: any failure gives a brake plan and a warning."""
@@ -250,6 +271,7 @@ class FlowDrivePlanner(AbstractPlanner):
         start = time.perf_counter()
         converted = start
         fallback = True
+        stage_ms: Mapping[str, float] = {}
         try:
             if self._core is None or self._converter is None or self._initialization is None:
                 raise RuntimeError("initialize() was not called")
@@ -257,6 +279,7 @@ class FlowDrivePlanner(AbstractPlanner):
             converted = time.perf_counter()
             generator = step_generator(self._seed, int(current_input.iteration.index))
             plan = self._core.plan(scene, generator)
+            stage_ms = plan.timings_ms
             poses, times_s, fallback = plan.poses, plan.times_s, plan.fallback
             trajectory = self._trajectory(poses, times_s, ego_state)
         except Exception as error:  # never let a failure escape into the simulation: brake instead
@@ -272,6 +295,8 @@ class FlowDrivePlanner(AbstractPlanner):
         self._conversion_runtimes.append(converted - start)
         self._planning_runtimes.append(end - converted)
         self._fallback_flags.append(1.0 if fallback else 0.0)
+        for stage, runtimes in self._stage_runtimes.items():
+            runtimes.append(stage_ms.get(stage, 0.0) / 1e3)
         return trajectory
 
     def _trajectory(self, poses: np.ndarray, times_s: np.ndarray, ego_state: Any) -> InterpolatedTrajectory:
@@ -293,14 +318,17 @@ class FlowDrivePlanner(AbstractPlanner):
             return InterpolatedTrajectory(plan_to_ego_states(np.nan_to_num(held), np.array([0.0, 1.0]), ego_state))
 
     def generate_planner_report(self, clear_stats: bool = True) -> PlannerReport:
-        """Inherited: the devkit runtimes plus conversion / planning times and fallback flags per step."""
+        """Inherited: the devkit runtimes plus conversion / planning times, fallback flags and the core's stage
+        times per step."""
         report = FlowDrivePlannerReport(
             compute_trajectory_runtimes=list(self._compute_trajectory_runtimes),
             scene_conversion_runtimes=list(self._conversion_runtimes),
             planning_runtimes=list(self._planning_runtimes),
             fallback_flags=list(self._fallback_flags),
+            **{STAGE_REPORT_FIELDS[stage]: list(runtimes) for stage, runtimes in self._stage_runtimes.items()},
         )
         if clear_stats:
             self._compute_trajectory_runtimes: List[float] = []
             self._conversion_runtimes, self._planning_runtimes, self._fallback_flags = [], [], []
+            self._stage_runtimes = {stage: [] for stage in CORE_STAGES}
         return report

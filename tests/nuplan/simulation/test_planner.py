@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import pickle
 import re
 from pathlib import Path
+from typing import Any, Dict, List, Optional
 
 import pytest
 
@@ -17,7 +19,8 @@ from nuplan.planning.simulation.trajectory.interpolated_trajectory import Interp
 
 import flowdrive_planner.nuplan.simulation.planner as planner_module
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, save_checkpoint
-from flowdrive_planner.nuplan.simulation.planner import FlowDrivePlanner, FlowDrivePlannerReport
+from flowdrive_planner.nuplan.simulation.planner import STAGE_REPORT_FIELDS, FlowDrivePlanner, FlowDrivePlannerReport
+from flowdrive_planner.planning import CORE_STAGES, Plan
 from tests.nuplan.devkit_world import RoadScenario, simulation_input
 
 
@@ -117,6 +120,45 @@ def test_a_step_on_a_devkit_scenario_returns_a_trajectory_from_the_current_state
     assert planner.generate_planner_report().planning_runtimes == []  # cleared
 
 
+def test_the_report_holds_the_core_stage_times_of_every_step(checkpoint: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Stage times injected into real plans come back per step in seconds, 0.0 where a stage did not run."""
+    current_input, initialization = simulation_input(RoadScenario())
+    planner = FlowDrivePlanner(checkpoint_path=str(checkpoint), mode="flowdrive", num_threads=1)
+    planner.initialize(initialization)
+    assert planner.core is not None
+    injected: List[Dict[str, float]] = [{"encode": 40.0, "sample": 250.0, "total": 300.0}, {"score.track": 7.5}]
+    real_plan = planner.core.plan
+
+    def timed_plan(scene: Any, generator: Optional[torch.Generator] = None) -> Plan:
+        step = len(steps)
+        steps.append(step)
+        return dataclasses.replace(real_plan(scene, generator), timings_ms=dict(injected[step]))
+
+    steps: List[int] = []
+    monkeypatch.setattr(planner.core, "plan", timed_plan)
+    planner.compute_trajectory(current_input)
+    planner.compute_trajectory(current_input)
+    report = planner.generate_planner_report(clear_stats=False)
+    report_fields = {item.name for item in dataclasses.fields(FlowDrivePlannerReport)}
+    assert set(STAGE_REPORT_FIELDS) == set(CORE_STAGES) and set(STAGE_REPORT_FIELDS.values()) <= report_fields
+    assert report.encode_runtimes == [0.04, 0.0] and report.sample_runtimes == [0.25, 0.0]
+    assert report.score_track_runtimes == [0.0, 0.0075] and report.select_runtimes == [0.0, 0.0]
+    for stage in CORE_STAGES:
+        expected = [step.get(stage, 0.0) / 1e3 for step in injected]
+        assert getattr(report, STAGE_REPORT_FIELDS[stage]) == expected
+    summary = report.compute_summary_statistics()
+    assert summary["encode_runtimes_median"] == pytest.approx(0.02)
+    assert summary["score_track_runtimes_mean"] == pytest.approx(0.00375)
+    assert pickle.loads(pickle.dumps(planner)).generate_planner_report().encode_runtimes == []
+    assert planner.generate_planner_report().encode_runtimes == [0.04, 0.0]
+    assert planner.generate_planner_report().encode_runtimes == []  # cleared
+    failing = FlowDrivePlanner(checkpoint_path=str(checkpoint))  # not initialized: every step falls back
+    failing.compute_trajectory(current_input)
+    failed = failing.generate_planner_report()
+    assert failed.fallback_flags == [1.0]
+    assert all(getattr(failed, name) == [0.0] for name in STAGE_REPORT_FIELDS.values())
+
+
 def test_the_network_is_cached_per_process(checkpoint: Path) -> None:
     _, initialization = simulation_input(RoadScenario())
     first, second = FlowDrivePlanner(checkpoint_path=str(checkpoint)), FlowDrivePlanner(checkpoint_path=str(checkpoint))
@@ -179,3 +221,4 @@ def test_the_planner_drives_a_closed_loop_in_the_devkit_simulation(checkpoint: P
     assert isinstance(planner_report, FlowDrivePlannerReport)
     assert len(planner_report.compute_trajectory_runtimes) == 15
     assert planner_report.fallback_flags == [0.0] * 15
+    assert len(planner_report.encode_runtimes) == len(planner_report.score_runtimes) == 15
