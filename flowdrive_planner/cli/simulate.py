@@ -60,6 +60,7 @@ def _simulate(args: argparse.Namespace) -> int:
         run_suite,
         write_results,
     )
+    from flowdrive_planner.world.simulation.timing import timing_table
 
     check_backend_arguments(args)  # --workers >= 1, Ray present for --backend ray
     if args.threads < 1:
@@ -94,9 +95,12 @@ def _simulate(args: argparse.Namespace) -> int:
         "core": args.core,
         "core_set": list(args.core_set),
     }
+    payload = results_payload(scores, meta)
+    print("\nPlanner step time per type (wall ms per call: median over scenarios of their median and p95):")
+    print(timing_table(payload))
     if args.failures:
         print("\nFirst failure of each scenario below 1, per type:")
-        print(failure_table(results_payload(scores, meta)))
+        print(failure_table(payload))
     if args.output is not None:
         write_results(args.output, scores, meta)
     return 0
