@@ -10,6 +10,7 @@ score_single_candidate: false         # flowdrive mode: also score the sample (e
 require_map: true                     # no lane within map_check_radius_m of ego -> brake plan
 require_route: true                   # no route lane in the map view -> brake plan
 map_check_radius_m: 50.0              # [m]
+keep_previous_plan: false             # offer the last returned plan, re-timed to now, as candidate 0 (scored modes)
 sampling:
   num_steps: 8                        # Euler steps (network velocity calls)
   schedule: uniform                   # uniform | official (the schedule the released weights were sampled with)

@@ -5,6 +5,7 @@
 defaults:
   - default
   - _self_
+keep_previous_plan: false
 sampling:                             # schedule stays the default's (uniform; imported official weights want official)
   num_steps: 8
   candidate_mode: independent

@@ -12,6 +12,9 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
    metrics); FlowDrive mode skips it unless ``score_single_candidate``;
 6. select the best candidate (first maximum), apply the emergency brake, convert to the global frame.
 
+With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
+as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
+
 With ``budget.step_budget_s`` set, a :class:`~flowdrive_planner.planning.budget.BudgetGuard` is fed each step's
 total time and a step over its share of the budget makes the next steps sample fewer candidates or Euler steps
 (``planning/budget.py``); off by default.
@@ -48,6 +51,7 @@ from flowdrive_planner.planning.fallback import FallbackConfig, brake_plan
 from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_limit_at_ego
 from flowdrive_planner.planning.plan import Plan
 from flowdrive_planner.planning.postprocess import PostprocessConfig, Postprocessor
+from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.scene import Lane, Scene
 from flowdrive_planner.scoring import ForecastConfig, RouteCenterline, ScorerConfig, TrackerConfig, route_centerline
@@ -88,6 +92,7 @@ class CoreConfig:
     require_map: bool = True  # no lane within map_check_radius_m of ego: brake plan
     require_route: bool = True  # no route lane in the map view: brake plan
     map_check_radius_m: float = 50.0  # [m]
+    keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=ScorerConfig)
@@ -202,6 +207,7 @@ class FlowDriveCore:
         )
         self.device = torch.device(device) if device is not None else _network_device(net)
         self.collided: FrozenSet[str] = frozenset()
+        self.previous: Optional[DrivenPlan] = None  # the last returned plan (kept with keep_previous_plan)
         self.budget = BudgetGuard(self.config.budget)
         self._degraded_samplers: Tuple[Sampler, ...] = ()
         if self.config.budget.enabled:
@@ -232,9 +238,10 @@ class FlowDriveCore:
         return cls(net.to(device), config, device=device, **components)
 
     def reset(self) -> None:
-        """Forget the obstacles collided with so far and go back to budget level 0 (call at the start of a
-        scenario)."""
+        """Forget the obstacles collided with so far and the previous plan, and go back to budget level 0 (call at
+        the start of a scenario)."""
         self.collided = frozenset()
+        self.previous = None
         self.budget.reset()
 
     @property
@@ -256,6 +263,8 @@ class FlowDriveCore:
         except Exception as error:  # never let a planning failure escape: brake instead
             reason = str(error) if isinstance(error, _PlanningError) else f"{type(error).__name__}: {error}"
             plan = self._fallback_plan(scene, reason, progress)
+        if self.config.keep_previous_plan:
+            self.previous = DrivenPlan(float(scene.ego.time_s[-1]) + plan.times_s, plan.poses)
         total_s = time.perf_counter() - start
         plan.timings_ms["total"] = total_s * 1e3
         self.budget.update(total_s)
@@ -301,9 +310,14 @@ class FlowDriveCore:
             candidates = processed.detach().cpu().numpy().astype(np.float64)
             if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
                 raise _PlanningError("non-finite or misshapen candidates after post-processing")
+            scored = config.mode == "flowdrive_star" or config.score_single_candidate
+            if scored and config.keep_previous_plan and self.previous is not None:
+                now = float(scene.ego.time_s[-1])
+                kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
+                candidates = np.concatenate([kept[None], candidates])  # [K + 1, T, 3], the kept plan first
             progress.candidates = candidates
         outcome: Optional[ScoringOutcome] = None
-        if config.mode == "flowdrive_star" or config.score_single_candidate:
+        if scored:
             with timer("score"):
                 centerline = None if progress.route is None else progress.route.points
                 outcome = self.scorer(scene, candidates, centerline, self.collided)
