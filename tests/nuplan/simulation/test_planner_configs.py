@@ -68,3 +68,12 @@ def test_command_line_overrides_reach_the_nested_core_settings() -> None:
     planner = instantiate(cfg.planner.flow_drive_star)
     assert planner._core_config.sampling.num_steps == 4
     assert planner._conversion_config.keep_yellow_lights is True
+
+
+def test_the_official_core_preset_composes_as_the_hydra_group_option() -> None:
+    from flowdrive_planner.planning.presets import load_core_config
+
+    cfg = _compose("flow_drive_star", "core@planner.flow_drive_star.core=official")
+    node = OmegaConf.to_container(cfg.planner.flow_drive_star.core, resolve=True)
+    assert isinstance(node, dict) and "defaults" not in node
+    assert CoreConfig.from_dict(node) == load_core_config("official")
