@@ -26,6 +26,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "simulate",
     "failures",
     "compare",
+    "merge",
     "render",
     "train",
     "cluster",

@@ -19,7 +19,7 @@ driven history (``reference/devkit_pdm.md`` A.6, B.2):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 import shapely
@@ -37,7 +37,7 @@ from flowdrive_planner.world.simulation.timing import PlannerTiming, planner_tim
 from flowdrive_planner.world.synthetic.path import ReferencePath
 from flowdrive_planner.world.synthetic.scenario import Scenario
 
-__all__ = ["METRIC_NAMES", "ScenarioScore", "ScoreConfig", "score_simulation", "type_table"]
+__all__ = ["METRIC_NAMES", "ScenarioScore", "ScoreConfig", "score_simulation", "type_rows", "type_table"]
 
 METRIC_NAMES: Tuple[str, ...] = (
     "no_at_fault_collisions",
@@ -365,15 +365,20 @@ def score_simulation(
 
 def type_table(scores: Sequence[ScenarioScore]) -> Dict[str, Dict[str, float]]:
     """Per scenario type (plus "all"): the number of scenarios, the mean score and every mean metric."""
-    groups: Dict[str, List[ScenarioScore]] = {}
-    for item in scores:
-        groups.setdefault(item.scenario_type, []).append(item)
+    return type_rows([(item.scenario_type, item.score, item.metrics) for item in scores])
+
+
+def type_rows(entries: Sequence[Tuple[str, float, Mapping[str, float]]]) -> Dict[str, Dict[str, float]]:
+    """:func:`type_table` of ``(scenario type, score, metrics)`` triples (e.g. read back from results files)."""
+    groups: Dict[str, List[Tuple[str, float, Mapping[str, float]]]] = {}
+    for entry in entries:
+        groups.setdefault(entry[0], []).append(entry)
     table: Dict[str, Dict[str, float]] = {}
-    for name, items in [*sorted(groups.items()), ("all", list(scores))]:
+    for name, items in [*sorted(groups.items()), ("all", list(entries))]:
         if not items:
             continue
-        row: Dict[str, float] = {"count": float(len(items)), "score": float(np.mean([i.score for i in items]))}
+        row: Dict[str, float] = {"count": float(len(items)), "score": float(np.mean([i[1] for i in items]))}
         for metric in METRIC_NAMES:
-            row[metric] = float(np.mean([i.metrics[metric] for i in items]))
+            row[metric] = float(np.mean([i[2][metric] for i in items]))
         table[name] = row
     return table

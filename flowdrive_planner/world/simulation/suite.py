@@ -30,6 +30,7 @@ from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate
 __all__ = [
     "SuiteCase",
     "format_tables",
+    "format_type_rows",
     "load_suite",
     "results_payload",
     "run_case",
@@ -116,14 +117,24 @@ def run_suite(
         return list(tqdm(results, total=len(tasks), unit="scenario", disable=not progress, desc=planner))
 
 
-def format_tables(scores: Sequence[ScenarioScore], per_scenario: bool = False) -> str:
-    """Markdown tables: per scenario type (and "all"), optionally every scenario."""
-    short = ["NC", "DAC", "DDC", "EMP", "EP", "TTC", "SL", "C"]
+_SHORT = dict(zip(METRIC_NAMES, ("NC", "DAC", "DDC", "EMP", "EP", "TTC", "SL", "C")))
+
+
+def format_type_rows(table: Mapping[str, Mapping[str, float]]) -> str:
+    """The Markdown per-type table of :func:`~flowdrive_planner.world.simulation.score.type_table` rows."""
+    short = [_SHORT[m] for m in METRIC_NAMES]
     lines = ["| type | n | score | " + " | ".join(short) + " |", "|---" * (len(short) + 3) + "|"]
-    for name, row in type_table(scores).items():
+    for name, row in table.items():
         values = " | ".join(f"{row[m]:.3f}" for m in METRIC_NAMES)
         lines.append(f"| {name} | {int(row['count'])} | {row['score']:.4f} | {values} |")
+    return "\n".join(lines)
+
+
+def format_tables(scores: Sequence[ScenarioScore], per_scenario: bool = False) -> str:
+    """Markdown tables: per scenario type (and "all"), optionally every scenario."""
+    lines = [format_type_rows(type_table(scores))]
     if per_scenario:
+        short = [_SHORT[m] for m in METRIC_NAMES]
         lines += ["", "| token | type | score | " + " | ".join(short) + " |", "|---" * (len(short) + 3) + "|"]
         for item in scores:
             values = " | ".join(f"{item.metrics[m]:.2f}" for m in METRIC_NAMES)
