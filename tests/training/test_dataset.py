@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import torch
 from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.training.dataset import OfficialNpzDataset, ShardedDataset, collate_samples, open_dataset
 from flowdrive_planner.training.npz import open_npz
-from flowdrive_planner.world.synthetic.export import load_shard, sample_features
+from flowdrive_planner.world.synthetic.export import combine_exports, load_shard, sample_features
 from tests.training.helpers import write_official_npz
 
 
@@ -37,6 +38,30 @@ def test_sharded_export_reads_the_exported_samples(exported_dataset: Path) -> No
     assert dataset.scenario_types()[12:] == [str(t) for t in shard["scenario_type"]]
     with pytest.raises(IndexError, match="out of range for 24 samples"):
         dataset[24]
+
+
+def test_combined_exports_read_every_sources_shards_in_order(exported_dataset: Path, tmp_path: Path) -> None:
+    other = tmp_path / "other"
+    other.mkdir()
+    index = json.loads((exported_dataset / "index.json").read_text())
+    index["shards"] = index["shards"][1:]
+    index["num_samples"], index["num_scenarios"] = 12, 1
+    index["scenario_types"] = {str(load_shard(exported_dataset / "shard_00001.npz")["scenario_type"][0]): 12}
+    (other / "index.json").write_text(json.dumps(index))
+    (other / "shard_00001.npz").write_bytes((exported_dataset / "shard_00001.npz").read_bytes())
+    combined = json.loads(combine_exports(tmp_path / "mix", [exported_dataset, other]).read_text())
+    assert combined["num_samples"] == 36 and combined["num_scenarios"] == 3
+    assert [s["file"] for s in combined["shards"]][-1] == "../other/shard_00001.npz"
+    dataset, first = open_dataset(tmp_path / "mix"), open_dataset(exported_dataset)
+    assert combined["scenario_types"] == dict(Counter(dataset.scenario_types()))
+    assert len(dataset) == 36 and dataset.scenario_types() == first.scenario_types() + first.scenario_types()[12:]
+    for mixed, source in ((5, 5), (20, 20), (30, 18)):
+        assert torch.equal(dataset[mixed].future, first[source].future)
+        assert torch.equal(dataset[mixed].features.lanes, first[source].features.lanes)
+    index["feature_config"]["num_lanes"] = 10
+    (other / "index.json").write_text(json.dumps(index))
+    with pytest.raises(ValueError, match="feature_config"):
+        combine_exports(tmp_path / "bad", [exported_dataset, other])
 
 
 def test_collate_builds_a_training_batch(exported_dataset: Path) -> None:

@@ -3,7 +3,9 @@ expert's 4 s future + the scenario type, in sharded float32 ``.npz`` files with 
 
 Shard ``k`` holds the scenarios with seeds ``first_seed + k * scenarios_per_shard ...`` and is computed on its own,
 so the files do not depend on the number of workers. Archives are written with fixed zip timestamps, hence the
-same settings give byte-identical files.
+same settings give byte-identical files. Other writers of this format (the DAgger rollouts) use the same pieces:
+:func:`append_sample`, :func:`stack_samples`, :func:`write_npz`, :func:`shard_entry` and :func:`write_index`.
+:func:`combine_exports` makes one export of several (an index over their shards, nothing copied).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import zipfile
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Dict, Iterator, List, Mapping, Tuple
+from typing import Dict, Iterator, List, Mapping, Sequence, Tuple
 
 import numpy as np
 from tqdm import tqdm
@@ -31,13 +33,20 @@ from flowdrive_planner.world.synthetic.scenario import Scenario
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
 __all__ = [
+    "FUTURE_STEPS",
     "ExportConfig",
+    "append_sample",
+    "combine_exports",
+    "count_types",
     "export_dataset",
     "load_shard",
     "planning_instants",
     "read_index",
     "sample_features",
     "scenario_samples",
+    "shard_entry",
+    "stack_samples",
+    "write_index",
     "write_npz",
 ]
 
@@ -96,17 +105,42 @@ def expert_future(scenario: Scenario, index: int) -> np.ndarray:
     return global_to_local_poses(future, anchor)
 
 
+def append_sample(
+    columns: Dict[str, List[np.ndarray]],
+    features: FlowDriveFeatures,
+    future: np.ndarray,
+    scenario_type: str,
+    token: str,
+    frame: int,
+) -> None:
+    """Append one sample to per-key lists: the raw unbatched ``features`` (official keys, float32), the ego
+    ``future`` ``[FUTURE_STEPS, 3]`` (x, y [m], heading [rad] at 0.1 ... 4.0 s in the ego frame) and the metadata
+    (scenario type, token, frame index)."""
+    future = np.asarray(future)
+    if future.shape != (FUTURE_STEPS, 3):
+        raise ValueError(f"append_sample.future: expected shape [{FUTURE_STEPS}, 3], got {list(future.shape)}")
+    arrays = features.to_official_dict()
+    arrays["ego_agent_future"] = future
+    for key, value in arrays.items():
+        columns.setdefault(key, []).append(np.asarray(value, dtype=np.float32))
+    columns.setdefault("scenario_type", []).append(np.array(scenario_type))
+    columns.setdefault("token", []).append(np.array(token))
+    columns.setdefault("frame", []).append(np.array(frame, dtype=np.int32))
+
+
+def stack_samples(columns: Mapping[str, List[np.ndarray]]) -> Dict[str, np.ndarray]:
+    """The arrays of a shard: every per-key list of :func:`append_sample` stacked along a new first axis."""
+    if not columns:
+        raise ValueError("stack_samples: expected at least one sample, got none")
+    return {key: np.stack(values) for key, values in columns.items()}
+
+
 def scenario_samples(scenario: Scenario, config: ExportConfig) -> Dict[str, List[np.ndarray]]:
     """Per-key lists of float32 arrays (features in raw units, ``ego_agent_future``) plus metadata lists."""
     columns: Dict[str, List[np.ndarray]] = {}
     for index in planning_instants(scenario, config):
-        features = build_features(scenario.scene_at(index), config.features).to_official_dict()
-        features["ego_agent_future"] = expert_future(scenario, index)
-        for key, value in features.items():
-            columns.setdefault(key, []).append(np.asarray(value, dtype=np.float32))
-        columns.setdefault("scenario_type", []).append(np.array(scenario.scenario_type))
-        columns.setdefault("token", []).append(np.array(scenario.token))
-        columns.setdefault("frame", []).append(np.array(index, dtype=np.int32))
+        features = build_features(scenario.scene_at(index), config.features)
+        append_sample(columns, features, expert_future(scenario, index), scenario.scenario_type, scenario.token, index)
     return columns
 
 
@@ -129,7 +163,45 @@ def _shard(task: Tuple[int, int, ExportConfig]) -> Tuple[Dict[str, np.ndarray], 
     for seed in range(first, first + count):
         for key, values in scenario_samples(generate_scenario(seed), config).items():
             columns.setdefault(key, []).extend(values)
-    return {key: np.stack(values) for key, values in columns.items()}, count
+    return stack_samples(columns), count
+
+
+def shard_entry(name: str, arrays: Mapping[str, np.ndarray], first_seed: int, num_scenarios: int) -> Dict[str, object]:
+    """The index record of a shard file ``name`` holding ``arrays`` (its scenarios' seeds start at ``first_seed``)."""
+    return {
+        "file": name,
+        "num_samples": int(arrays["ego_agent_future"].shape[0]),
+        "first_seed": int(first_seed),
+        "num_scenarios": int(num_scenarios),
+    }
+
+
+def count_types(kinds: np.ndarray, counts: Dict[str, int]) -> None:
+    """Add the samples per scenario type of ``kinds`` ``[N]`` (a shard's ``scenario_type``) to ``counts``."""
+    types, numbers = np.unique(kinds, return_counts=True)
+    for type_name, number in zip(types.tolist(), numbers.tolist()):
+        counts[type_name] = counts.get(type_name, 0) + int(number)
+
+
+def write_index(
+    output: Path, shards: Sequence[Mapping[str, object]], type_counts: Mapping[str, int], header: Mapping[str, object]
+) -> Path:
+    """Write ``output/index.json`` atomically: the ``header`` fields (``num_scenarios``, ``first_seed``,
+    ``instants``, ``feature_config``, ...), the shard records (:func:`shard_entry`), the sample count, the samples
+    per scenario type and the format and future description; returns its path."""
+    index = {
+        **header,
+        "format": FORMAT,
+        "num_samples": sum(int(s["num_samples"]) for s in shards),  # type: ignore[call-overload]
+        "future": {"key": "ego_agent_future", "steps": FUTURE_STEPS, "dt_s": 0.1, "channels": ["x", "y", "heading"]},
+        "scenario_types": dict(sorted(type_counts.items())),
+        "shards": [dict(s) for s in shards],
+    }
+    path = Path(output) / INDEX_NAME
+    temporary = path.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
+    os.replace(temporary, path)
+    return path
 
 
 def export_dataset(output: Path, config: ExportConfig, progress: bool = True) -> Path:
@@ -151,26 +223,15 @@ def export_dataset(output: Path, config: ExportConfig, progress: bool = True) ->
         for shard, ((arrays, count), task) in enumerate(zip(results, tasks)):
             name = f"shard_{shard:05d}.npz"
             write_npz(output / name, arrays)
-            types, counts = np.unique(arrays["scenario_type"], return_counts=True)
-            for type_name, number in zip(types.tolist(), counts.tolist()):
-                type_counts[type_name] = type_counts.get(type_name, 0) + int(number)
-            shards.append(
-                {
-                    "file": name,
-                    "num_samples": int(arrays["ego_agent_future"].shape[0]),
-                    "first_seed": task[0],
-                    "num_scenarios": count,
-                }
-            )
+            count_types(arrays["scenario_type"], type_counts)
+            shards.append(shard_entry(name, arrays, task[0], count))
             bar.update(count)
     finally:
         bar.close()
         if pool is not None:
             pool.close()
             pool.join()
-    index = {
-        "format": FORMAT,
-        "num_samples": sum(int(s["num_samples"]) for s in shards),  # type: ignore[call-overload]
+    header: Dict[str, object] = {
         "num_scenarios": config.num_scenarios,
         "first_seed": config.first_seed,
         "instants": {
@@ -179,15 +240,10 @@ def export_dataset(output: Path, config: ExportConfig, progress: bool = True) ->
             "stride_s": config.instant_stride_s,
         },
         "feature_config": asdict(config.features),
-        "future": {"key": "ego_agent_future", "steps": FUTURE_STEPS, "dt_s": 0.1, "channels": ["x", "y", "heading"]},
-        "scenario_types": dict(sorted(type_counts.items())),
-        "shards": shards,
     }
-    path = output / INDEX_NAME
-    temporary = path.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
-    os.replace(temporary, path)
-    LOGGER.info("wrote %d samples of %d scenarios to %s", index["num_samples"], config.num_scenarios, output)
+    path = write_index(output, shards, type_counts, header)
+    samples = sum(int(s["num_samples"]) for s in shards)  # type: ignore[call-overload]
+    LOGGER.info("wrote %d samples of %d scenarios to %s", samples, config.num_scenarios, output)
     return path
 
 
@@ -200,6 +256,39 @@ def read_index(path: Path) -> Dict[str, object]:
     if index.get("format") != FORMAT:
         raise ValueError(f"read_index: expected format {FORMAT!r} in {path}, got {index.get('format')!r}")
     return dict(index)
+
+
+def combine_exports(output: Path, sources: Sequence[Path]) -> Path:
+    """An export at ``output`` that reads the shards of every export in ``sources``, in order, without copying
+    them: its ``index.json`` names each shard by its path relative to ``output``, so the sources must stay where
+    they are (relative to ``output``). The sources must share the feature settings. Returns the index path."""
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    if not sources:
+        raise ValueError("combine_exports.sources: expected at least one export folder, got none")
+    shards: List[Dict[str, object]] = []
+    type_counts: Dict[str, int] = {}
+    folders: List[str] = []
+    scenarios = 0
+    features: object = None
+    for source in sources:
+        index = read_index(source)
+        root = Path(source) if Path(source).is_dir() else Path(source).parent
+        if features is None:
+            features = index["feature_config"]
+        elif index["feature_config"] != features:
+            raise ValueError(
+                f"combine_exports: {source} was built with feature_config {index['feature_config']}, "
+                f"{sources[0]} with {features}"
+            )
+        for shard in index["shards"]:  # type: ignore[attr-defined]
+            shards.append({**shard, "file": os.path.relpath(root / str(shard["file"]), output)})
+        for type_name, number in index["scenario_types"].items():  # type: ignore[attr-defined]
+            type_counts[type_name] = type_counts.get(type_name, 0) + int(number)
+        scenarios += int(index["num_scenarios"])  # type: ignore[call-overload]
+        folders.append(os.path.relpath(root, output))
+    header = {"num_scenarios": scenarios, "feature_config": features, "sources": folders}
+    return write_index(output, shards, type_counts, header)
 
 
 def load_shard(path: Path) -> Dict[str, np.ndarray]:
