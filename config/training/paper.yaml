@@ -48,6 +48,7 @@ loop:
   keep_last: 3
   log_every: 100                # [optimizer steps]
   resume: true
+  init_checkpoint: null         # a model.pt to start from (fine-tuning); null: fresh weights
   progress: true
   num_threads: null
   device: auto                  # cuda:LOCAL_RANK when available

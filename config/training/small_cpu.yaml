@@ -54,6 +54,7 @@ loop:
   keep_last: 3
   log_every: 50
   resume: true
+  init_checkpoint: null         # a model.pt to start from (fine-tuning); null: fresh weights
   progress: true
   num_threads: 2
   device: cpu

@@ -79,6 +79,9 @@ class LoopConfig:
     keep_last: int = 3  # checkpoints kept
     log_every: int = 50  # [optimizer steps] between log lines (the CSV gets every step)
     resume: bool = True  # continue from the newest checkpoint in output_dir/checkpoints
+    # a model file (save_checkpoint, e.g. a model.pt) whose weights start the run (fine-tuning); the model section
+    # must describe its network. None: fresh initialisation. A checkpoint to resume from takes precedence.
+    init_checkpoint: Optional[str] = None
     progress: bool = True  # tqdm bar on rank 0
     num_threads: Optional[int] = None  # torch intra-op threads per process (None: torch's default)
     device: Literal["auto", "cpu", "cuda"] = "auto"  # auto (cuda:LOCAL_RANK if available, else cpu) | cpu | cuda

@@ -13,7 +13,8 @@ Run folder (``loop.output_dir``): ``checkpoints/step_*.pt`` (every ``checkpoint_
 last ``keep_last`` kept), ``losses.csv``, ``clusters.npz`` (when fitted here) and ``model.pt`` (the EMA weights,
 a plain :func:`~flowdrive_planner.model.checkpoint.save_checkpoint` file, written when ``max_steps`` is reached).
 With ``resume`` the newest checkpoint restores the model, EMA, optimizer, schedule, sampler position (epoch and
-batch) and every rank's random streams, so a resumed run repeats the uninterrupted one's losses.
+batch) and every rank's random streams, so a resumed run repeats the uninterrupted one's losses. Without one,
+``loop.init_checkpoint`` (a model file) gives the starting weights (fine-tuning; the EMA starts from them too).
 """
 
 from __future__ import annotations
@@ -76,12 +77,28 @@ def future_to_state(future: torch.Tensor) -> torch.Tensor:
     return torch.cat([future[..., :2], torch.cos(future[..., 2:3]), torch.sin(future[..., 2:3])], dim=-1)
 
 
+def _load_initial_weights(net: FlowDriveNet, path: Path) -> None:
+    """Copy the weights of the model file ``path`` into ``net`` (fine-tuning); the networks must match."""
+    if not path.is_file():
+        raise FileNotFoundError(f"LoopConfig.init_checkpoint: {path} does not exist or is not a file")
+    source = read_checkpoint(path, map_location="cpu").net
+    if source.config != net.config:
+        raise ValueError(
+            f"LoopConfig.init_checkpoint: {path} has model config {source.config.to_dict()}, the run has "
+            f"{net.config.to_dict()}; set the model section to the checkpoint's network"
+        )
+    if source.stats.to_dict() != net.stats.to_dict():
+        raise ValueError(f"LoopConfig.init_checkpoint: {path} has other normalization statistics than the run's")
+    net.load_state_dict(source.state_dict())
+    LOG.info("initial weights from %s", path)
+
+
 def _stream_seed(seed: int, rank: int, stream: int) -> int:
     return int(np.random.SeedSequence([seed, rank, stream]).generate_state(1, np.uint64)[0])
 
 
 class Trainer:
-    """Trains a fresh :class:`FlowDriveNet` of ``config.model`` (module docstring).
+    """Trains a :class:`FlowDriveNet` of ``config.model``, fresh or from ``loop.init_checkpoint`` (module docstring).
 
     Args:
         config: the run's configuration.
@@ -128,6 +145,8 @@ class Trainer:
         with torch.random.fork_rng(devices=[]):  # the same initial weights on every rank, global RNG untouched
             torch.manual_seed(loop.seed)
             net = FlowDriveNet(config.model)
+        if loop.init_checkpoint:
+            _load_initial_weights(net, Path(loop.init_checkpoint))
         self.net = net.to(self.device)
         self.model: torch.nn.Module = self.net
         if self.info.distributed:
