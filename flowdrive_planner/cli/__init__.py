@@ -30,6 +30,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "train",
     "cluster",
     "ablation",
+    "dagger",
 )
 """Modules of :mod:`flowdrive_planner.cli`, in ``--help`` order; each has ``register(subparsers)``."""
 

@@ -18,6 +18,7 @@ Import from the submodules (this package file imports nothing, so ``flowdrive --
 ``distributed``    process-group helpers
 ``commands``       ``flowdrive train`` / ``flowdrive cluster``
 ``cluster_plots``  the cluster figures
+``dagger``         DAgger: closed-loop rollouts relabelled by the expert, fine-tuning rounds (a package)
 =================  ======================================================================================
 
 See ``docs/training.md``.

@@ -29,9 +29,11 @@ __all__ = [
     "SuiteCase",
     "format_tables",
     "load_suite",
+    "lowest_suite_seed",
     "results_payload",
     "run_case",
     "run_suite",
+    "suite_names",
     "suite_path",
     "write_results",
 ]
@@ -48,17 +50,37 @@ class SuiteCase:
     scenario_type: str
 
 
-def suite_path(name: str) -> Path:
-    """The YAML of suite ``name`` ("synthetic-val" -> ``suite/synthetic_val.yaml`` in the config package)."""
-    file_name = name.replace("-", "_") + ".yaml"
+def _config_roots() -> List[Path]:
+    """The config package's folders, then the repository's ``config/`` (a source checkout)."""
     spec = importlib.util.find_spec("flowdrive_planner.config")
     roots = [Path(p) for p in (spec.submodule_search_locations or [])] if spec is not None else []
     roots.append(Path(__file__).resolve().parents[2] / "config")
+    return roots
+
+
+def suite_path(name: str) -> Path:
+    """The YAML of suite ``name`` ("synthetic-val" -> ``suite/synthetic_val.yaml`` in the config package)."""
+    file_name = name.replace("-", "_") + ".yaml"
+    roots = _config_roots()
     for root in roots:
         candidate = root / "suite" / file_name
         if candidate.is_file():
             return candidate
     raise ValueError(f"suite_path: no suite named {name!r} (looked for suite/{file_name} in {[str(r) for r in roots]})")
+
+
+def suite_names() -> List[str]:
+    """The names of every suite shipped in the config package (``suite/*.yaml``), sorted."""
+    names = {path.stem.replace("_", "-") for root in _config_roots() for path in (root / "suite").glob("*.yaml")}
+    return sorted(names)
+
+
+def lowest_suite_seed() -> int:
+    """The first seed of any suite (the smallest ``seed_offset``): training scenarios use seeds below it."""
+    names = suite_names()
+    if not names:
+        raise ValueError("lowest_suite_seed: no suite YAML found in the config package")
+    return min(int(OmegaConf.load(suite_path(name)).seed_offset) for name in names)
 
 
 def load_suite(
