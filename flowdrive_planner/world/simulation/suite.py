@@ -19,7 +19,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from flowdrive_planner.config_files import config_file
+from flowdrive_planner.config_files import config_file, config_roots
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 from flowdrive_planner.world.parallel import map_tasks
 from flowdrive_planner.world.simulation.baselines import make_planner
@@ -32,9 +32,11 @@ __all__ = [
     "format_tables",
     "format_type_rows",
     "load_suite",
+    "lowest_suite_seed",
     "results_payload",
     "run_case",
     "run_suite",
+    "suite_names",
     "suite_path",
     "write_results",
 ]
@@ -54,6 +56,20 @@ class SuiteCase:
 def suite_path(name: str) -> Path:
     """The YAML of suite ``name`` ("synthetic-val" -> ``suite/synthetic_val.yaml`` in the config package)."""
     return config_file("suite", name)
+
+
+def suite_names() -> List[str]:
+    """The names of every suite shipped in the config package (``suite/*.yaml``), sorted."""
+    names = {path.stem.replace("_", "-") for root in config_roots() for path in (root / "suite").glob("*.yaml")}
+    return sorted(names)
+
+
+def lowest_suite_seed() -> int:
+    """The first seed of any suite (the smallest ``seed_offset``): training scenarios use seeds below it."""
+    names = suite_names()
+    if not names:
+        raise ValueError("lowest_suite_seed: no suite YAML found in the config package")
+    return min(int(OmegaConf.load(suite_path(name)).seed_offset) for name in names)
 
 
 def load_suite(
