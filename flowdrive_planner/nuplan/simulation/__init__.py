@@ -2,6 +2,7 @@
 
 ``planner.FlowDrivePlanner`` (an ``AbstractPlanner``); ``convert`` (devkit inputs ->
 :class:`~flowdrive_planner.scene.Scene`, with ``maps`` and ``route``); ``trajectory`` (a plan -> devkit ``EgoState``
-objects); ``lightning_checkpoint`` (the ``run_training`` checkpoints the planner loads, no devkit import; the training
+objects); ``ego_fallback`` (the last finite ego state a failed step brakes from, the stationary last resort);
+``lightning_checkpoint`` (the ``run_training`` checkpoints the planner loads, no devkit import; the training
 wrapper writes them). This package itself imports nothing.
 """

@@ -9,7 +9,9 @@ constant velocity).
 - The constructor stores paths and plain settings only (the devkit builds one planner per scenario and ships it to
   the workers with pickle); the network is loaded in :meth:`FlowDrivePlanner.initialize` and cached per process.
 - ``requires_scenario = False``: the planner sees only what a submission sees.
-- :meth:`FlowDrivePlanner.compute_planner_trajectory` never raises: a failure gives a brake plan and one warning.
+- :meth:`FlowDrivePlanner.compute_planner_trajectory` does not raise while a finite ego state exists: a failure
+  gives one warning and a brake plan from the last finite ego state (a stationary plan there when the brake plan
+  cannot be built); with no finite ego state at all it raises a ``ValueError`` (nothing to brake from).
 - :meth:`FlowDrivePlanner.generate_planner_report` adds per-step conversion and planning times, fallback flags and
   the core's stage times (``encode_runtimes``, ``sample_runtimes``, ``score_runtimes``, ...).
 """
@@ -26,6 +28,7 @@ from typing import Any, Dict, List, Mapping, Optional, Type
 
 import numpy as np
 import torch
+from nuplan.common.actor_state.ego_state import EgoState as DevkitEgoState
 from nuplan.planning.simulation.observation.observation_type import DetectionsTracks, Observation
 from nuplan.planning.simulation.planner.abstract_planner import (
     AbstractPlanner,
@@ -41,6 +44,12 @@ from flowdrive_planner.features import FeatureConfig, build_features
 from flowdrive_planner.model import FlowDriveNet
 from flowdrive_planner.model.loading import load_network
 from flowdrive_planner.nuplan.simulation.convert import ConversionConfig, SceneConverter
+from flowdrive_planner.nuplan.simulation.ego_fallback import (
+    is_finite_ego_state,
+    newest_finite_ego_state,
+    retimed_ego_state,
+    stationary_ego_states,
+)
 from flowdrive_planner.nuplan.simulation.lightning_checkpoint import read_lightning_checkpoint
 from flowdrive_planner.nuplan.simulation.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
@@ -108,8 +117,10 @@ class FlowDrivePlannerReport(PlannerReport):
     """The devkit's runtime report plus per-step breakdowns (each becomes ``<field>_mean/_median/_std`` columns).
 
     Attributes:
-        scene_conversion_runtimes: devkit input -> Scene per step [s].
-        planning_runtimes: FlowDriveCore.plan per step [s] (features, network, scoring).
+        scene_conversion_runtimes: devkit input -> Scene per step [s]; a failed conversion counts up to its failure
+            (0.0 for a step that failed before converting, e.g. before :meth:`FlowDrivePlanner.initialize`).
+        planning_runtimes: the rest of the step per step [s]: FlowDriveCore.plan (features, network, scoring) and
+            the output trajectory, or the fallback plan of a failed step.
         fallback_flags: 1.0 where the step returned a brake plan (failure or degraded input), else 0.0.
         route_runtimes ... select_runtimes: the core's stages per step [s] (``Plan.timings_ms``, one field per
             :data:`~flowdrive_planner.planning.stages.CORE_STAGES` entry, dots as underscores:
@@ -213,11 +224,12 @@ class FlowDrivePlanner(AbstractPlanner):
         self._planning_runtimes: List[float] = []
         self._fallback_flags: List[float] = []
         self._stage_runtimes: Dict[str, List[float]] = {stage: [] for stage in CORE_STAGES}
+        self._last_finite_ego: Optional[DevkitEgoState] = None
 
     def __getstate__(self) -> Dict[str, Any]:
         """Only the settings travel (call :meth:`initialize` after unpickling)."""
         state = dict(self.__dict__)
-        for name in ("_core", "_converter", "_initialization"):
+        for name in ("_core", "_converter", "_initialization", "_last_finite_ego"):
             state[name] = None
         state["_conversion_runtimes"], state["_planning_runtimes"], state["_fallback_flags"] = [], [], []
         state["_stage_runtimes"] = {stage: [] for stage in CORE_STAGES}
@@ -262,34 +274,46 @@ class FlowDrivePlanner(AbstractPlanner):
         self._core.reset()
         self._converter = SceneConverter(self._conversion_config)
         self._initialization = initialization
+        self._last_finite_ego = None
         self._conversion_runtimes, self._planning_runtimes, self._fallback_flags = [], [], []
         self._stage_runtimes = {stage: [] for stage in CORE_STAGES}
 
     def compute_planner_trajectory(self, current_input: PlannerInput) -> AbstractTrajectory:
-        """Inherited: one planning step. Never raises: any failure gives a brake plan and a warning."""
-        ego_state = current_input.history.current_state[0]
+        """Inherited: one planning step.
+
+        Any failure (an uninitialized planner, a malformed or non-finite history, a conversion or core error, a
+        plan that cannot become devkit states) gives one warning and a brake plan from the last finite ego state
+        (:meth:`_fallback_trajectory`); when even the brake plan cannot be built, a stationary plan at that pose.
+
+        Raises:
+            ValueError: the step failed and no finite ego state exists to brake from: none in this input's
+                history and none in the earlier steps since :meth:`initialize` (there is no pose to plan from).
+        """
         start = time.perf_counter()
         converted = start
         fallback = True
         stage_ms: Mapping[str, float] = {}
+        last_finite = self._remember_finite_state(current_input)
         try:
             if self._core is None or self._converter is None or self._initialization is None:
                 raise RuntimeError("initialize() was not called")
-            scene = self._converter.from_planner_input(current_input, self._initialization)
-            converted = time.perf_counter()
+            try:  # reading and converting the input: conversion time, failed or not
+                ego_state = current_input.history.current_state[0]
+                if not is_finite_ego_state(ego_state):
+                    raise ValueError(
+                        "the current ego state has a non-finite or missing value (rear-axle pose, velocity, "
+                        "acceleration, steering angle, yaw rate or wheel base)"
+                    )
+                scene = self._converter.from_planner_input(current_input, self._initialization)
+            finally:
+                converted = time.perf_counter()
             generator = step_generator(self._seed, int(current_input.iteration.index))
             plan = self._core.plan(scene, generator)
             stage_ms = plan.timings_ms
             poses, times_s, fallback = plan.poses, plan.times_s, plan.fallback
             trajectory = self._trajectory(poses, times_s, ego_state)
         except Exception as error:  # never let a failure escape into the simulation: brake instead
-            LOG.warning(
-                "FlowDrivePlanner step %s failed (%s: %s); returning a brake plan",
-                getattr(current_input.iteration, "index", "?"),
-                type(error).__name__,
-                error,
-            )
-            trajectory = self._brake_trajectory(ego_state)
+            trajectory = self._fallback_trajectory(current_input, last_finite, error)
             fallback = True
         end = time.perf_counter()
         self._conversion_runtimes.append(converted - start)
@@ -299,23 +323,75 @@ class FlowDrivePlanner(AbstractPlanner):
             runtimes.append(stage_ms.get(stage, 0.0) / 1e3)
         return trajectory
 
+    def _remember_finite_state(self, current_input: Any) -> Optional[DevkitEgoState]:
+        """The newest finite ego state seen in this scenario: this input's history or an earlier step's, whichever
+        is later (kept for the steps whose history has none). Never raises."""
+        newest = newest_finite_ego_state(getattr(current_input, "history", None))
+        remembered = self._last_finite_ego
+        if newest is not None and (remembered is None or newest.time_us >= remembered.time_us):
+            self._last_finite_ego = newest
+        return self._last_finite_ego
+
     def _trajectory(self, poses: np.ndarray, times_s: np.ndarray, ego_state: Any) -> InterpolatedTrajectory:
         poses, times_s = extend_constant_velocity(poses, times_s, self._output_steps)
         return InterpolatedTrajectory(plan_to_ego_states(poses, times_s, ego_state))
 
-    def _brake_trajectory(self, ego_state: Any) -> InterpolatedTrajectory:
-        """Brake straight ahead from the current state (the last resort; no map needed)."""
+    def _fallback_trajectory(
+        self, current_input: Any, last_finite: Optional[DevkitEgoState], error: Exception
+    ) -> InterpolatedTrajectory:
+        """The plan of a failed step, with its one warning: braking straight ahead from ``last_finite`` (re-stamped
+        to the iteration's time when it is older), or standing at its pose when the brake plan fails too.
+
+        Raises:
+            ValueError: ``last_finite`` is None (nothing finite to brake from; chained to ``error``).
+        """
+        index = getattr(getattr(current_input, "iteration", None), "index", "?")
+        failure = f"{type(error).__name__}: {error}"
+        if last_finite is None:
+            raise ValueError(
+                f"FlowDrivePlanner step {index} failed ({failure}) and no finite ego state exists to brake from "
+                "(none in the history, none in the earlier steps of this scenario)"
+            ) from error
+        anchor = self._stamped_now(last_finite, current_input)
+        try:
+            trajectory = self._brake_trajectory(anchor)
+            outcome = "a brake plan"
+        except Exception as brake_error:  # the last resort: stand still at the last finite pose
+            times_s = np.arange(self._output_steps + 1) * self._core_config.dt_s
+            trajectory = InterpolatedTrajectory(stationary_ego_states(anchor, times_s))
+            outcome = f"a stationary plan (the brake plan failed too: {type(brake_error).__name__}: {brake_error})"
+        pose = anchor.rear_axle
+        LOG.warning(
+            "FlowDrivePlanner step %s failed (%s); returning %s from the ego state at (%.2f, %.2f, %.3f)%s",
+            index,
+            failure,
+            outcome,
+            pose.x,
+            pose.y,
+            pose.heading,
+            "" if anchor is last_finite else f" of {last_finite.time_us} us, re-stamped to {anchor.time_us} us",
+        )
+        return trajectory
+
+    @staticmethod
+    def _stamped_now(state: DevkitEgoState, current_input: Any) -> DevkitEgoState:
+        """``state`` at the iteration's time when that is readable and later (a plan must start now), else itself."""
+        try:
+            now_us = current_input.iteration.time_us
+            if isinstance(now_us, (int, np.integer)) and not isinstance(now_us, bool) and now_us > state.time_us:
+                return retimed_ego_state(state, int(now_us))
+        except Exception:  # a malformed iteration: keep the state's own time
+            pass
+        return state
+
+    def _brake_trajectory(self, ego_state: DevkitEgoState) -> InterpolatedTrajectory:
+        """Brake straight ahead from a finite ego state (no map needed)."""
         config = self._core_config
         times_s = np.arange(config.horizon_steps + 1) * config.dt_s
         pose = np.array([ego_state.rear_axle.x, ego_state.rear_axle.y, ego_state.rear_axle.heading])
         speed = float(ego_state.dynamic_car_state.rear_axle_velocity_2d.x)
-        try:
-            poses = brake_plan(config.fallback, times_s, pose, speed)
-            return self._trajectory(poses, times_s, ego_state)
-        except Exception as error:  # non-finite ego state: hold the pose
-            LOG.warning("FlowDrivePlanner: brake plan failed (%s); holding the current pose", error)
-            held = np.repeat(pose[None], 2, axis=0)
-            return InterpolatedTrajectory(plan_to_ego_states(np.nan_to_num(held), np.array([0.0, 1.0]), ego_state))
+        poses = brake_plan(config.fallback, times_s, pose, speed)
+        return self._trajectory(poses, times_s, ego_state)
 
     def generate_planner_report(self, clear_stats: bool = True) -> PlannerReport:
         """Inherited: the devkit runtimes plus conversion / planning times, fallback flags and the core's stage
