@@ -1,16 +1,29 @@
-"""The static map of a scene: lanes and lane connectors, drivable area, STRtree radius queries (global frame)."""
+"""The static map of a scene: lanes and lane connectors, drivable area, STRtree radius queries (global frame).
+
+Like the scene objects, a :class:`Lane` owns read-only copies of its polylines and refuses what the planner could
+not use (positions beyond ``MAX_COORDINATE_M``, a speed limit above ``MAX_SPEED_MPS``, an area that collapses to a
+point or a line); a :class:`MapView` is built once per map (per scenario), so nothing is copied per planning step.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 import shapely
-from shapely.geometry import Point, Polygon
+from shapely.geometry import MultiPolygon, Point, Polygon
 
 from flowdrive_planner.geometry import resample_polyline
-from flowdrive_planner.validation import check_array, set_field
+from flowdrive_planner.validation import (
+    MAX_COORDINATE_M,
+    MAX_SPEED_MPS,
+    check_ids,
+    check_magnitude,
+    owned_array,
+    read_only,
+    set_field,
+)
 
 __all__ = ["Lane", "MapView"]
 
@@ -29,7 +42,9 @@ class Lane:
         successors: ids of the lanes this one leads into.
         predecessors: ids of the lanes leading into this one.
         is_connector: True for a lane connector (inside an intersection).
-        polygon: lane area; built from the two boundaries when not given.
+        polygon: lane area; built from the two boundaries when not given (a self-intersecting ring is repaired,
+            then replaced by its convex hull). A lane whose area is empty or zero (boundaries collapsing to a point
+            or a line) is refused with ``ValueError``: the drivable area needs polygons.
     """
 
     id: str
@@ -48,23 +63,46 @@ class Lane:
         set_field(self, "id", str(self.id))
         set_field(self, "roadblock_id", str(self.roadblock_id))
         for attribute in ("centerline", "left_boundary", "right_boundary"):
-            points = check_array(f"{name}.{attribute}", getattr(self, attribute), (None, 2))
+            points = owned_array(f"{name}.{attribute}", getattr(self, attribute), (None, 2))
             if points.shape[0] < 2:
                 raise ValueError(f"{name}.{attribute}: expected shape [P >= 2, 2], got {list(points.shape)}")
+            check_magnitude(f"{name}.{attribute}", points, MAX_COORDINATE_M, "MAX_COORDINATE_M", "m", "|x|, |y|")
             set_field(self, attribute, points)
         if self.speed_limit_mps is not None:
-            limit = float(self.speed_limit_mps)
-            if not np.isfinite(limit) or limit < 0:
-                raise ValueError(f"{name}.speed_limit_mps: expected a finite value >= 0 or None, got {limit}")
+            try:
+                limit = float(self.speed_limit_mps)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{name}.speed_limit_mps: expected a number or None, got {self.speed_limit_mps!r}"
+                ) from None
+            if not (np.isfinite(limit) and 0 <= limit <= MAX_SPEED_MPS):
+                raise ValueError(
+                    f"{name}.speed_limit_mps: expected a finite value in [0, MAX_SPEED_MPS = {MAX_SPEED_MPS:g} m/s] "
+                    f"or None, got {limit}"
+                )
             set_field(self, "speed_limit_mps", limit)
-        set_field(self, "successors", tuple(str(lane_id) for lane_id in self.successors))
-        set_field(self, "predecessors", tuple(str(lane_id) for lane_id in self.predecessors))
-        if self.polygon is None:
-            ring = np.concatenate([self.left_boundary, self.right_boundary[::-1]])
-            polygon = shapely.make_valid(Polygon(ring))
-            if not isinstance(polygon, Polygon):  # self-intersecting boundaries: fall back to the hull
-                polygon = polygon.convex_hull
-            set_field(self, "polygon", polygon)
+        for attribute in ("successors", "predecessors"):
+            set_field(self, attribute, check_ids(f"{name}.{attribute}", getattr(self, attribute), "lane ids"))
+        set_field(self, "is_connector", bool(self.is_connector))
+        set_field(self, "polygon", _lane_area(name, self.polygon, self.left_boundary, self.right_boundary))
+
+
+def _lane_area(name: str, polygon: object, left: np.ndarray, right: np.ndarray) -> Polygon:
+    """The lane's area: ``polygon`` when given (a Polygon), else the ring of the two boundaries, made valid."""
+    if polygon is not None and not isinstance(polygon, Polygon):
+        raise ValueError(f"{name}.polygon: expected a shapely Polygon or None, got {type(polygon).__name__}")
+    area: Any = polygon
+    if area is None:
+        area = shapely.make_valid(Polygon(np.concatenate([left, right[::-1]])))
+        if not isinstance(area, Polygon):  # self-intersecting boundaries: fall back to the hull
+            area = area.convex_hull
+    if not isinstance(area, Polygon) or area.is_empty or not area.area > 0:
+        source = "from its boundaries (they collapse to a point or a line)" if polygon is None else "given"
+        raise ValueError(
+            f"{name}.polygon: expected a lane area > 0 m^2, got a {type(area).__name__} of area {area.area:g} m^2 "
+            f"{source}"
+        )
+    return area
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,15 +134,23 @@ class MapView:
         if len(index) != len(lanes):
             raise ValueError("MapView.lanes: expected unique lane ids, got duplicates")
         set_field(self, "lanes", lanes)
-        set_field(self, "drivable_area", tuple(self.drivable_area))
+        areas = tuple(self.drivable_area)
+        for position, area in enumerate(areas):
+            if not isinstance(area, (Polygon, MultiPolygon)):
+                raise ValueError(
+                    f"MapView.drivable_area[{position}]: expected a shapely Polygon or MultiPolygon, "
+                    f"got {type(area).__name__}"
+                )
+        set_field(self, "drivable_area", areas)
         set_field(self, "_index", index)
         set_field(self, "_tree", shapely.STRtree([lane.polygon for lane in lanes]))
         set_field(self, "_resampled", {})
         centerlines = [lane.centerline for lane in lanes]
-        set_field(self, "_points", np.concatenate(centerlines) if lanes else np.zeros((0, 2)))
         sizes = np.array([len(points) for points in centerlines], dtype=np.int64)
-        set_field(self, "_sizes", sizes)
-        set_field(self, "_offsets", np.concatenate([[0], np.cumsum(sizes)[:-1]]) if lanes else np.zeros(0, np.int64))
+        offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if lanes else np.zeros(0, np.int64)
+        points = np.concatenate(centerlines) if lanes else np.zeros((0, 2))
+        for attribute, array in (("_points", points), ("_sizes", sizes), ("_offsets", offsets)):
+            set_field(self, attribute, read_only(array))
 
     def __len__(self) -> int:
         return len(self.lanes)
@@ -144,7 +190,7 @@ class MapView:
 
         Boundaries are oriented like the centreline: a boundary is reversed when its last point lies closer to the
         centreline's first point than its own first point does. Resampling commutes with rigid transforms, so this
-        is computed once per map rather than once per planning step.
+        is computed once per map rather than once per planning step. The arrays are read-only.
         """
         if num_points not in self._resampled:
             centre, left, right = [], [], []
@@ -152,12 +198,11 @@ class MapView:
                 centre.append(resample_polyline(lane.centerline, num_points))
                 left.append(resample_polyline(_orient(lane.left_boundary, lane.centerline[0]), num_points))
                 right.append(resample_polyline(_orient(lane.right_boundary, lane.centerline[0]), num_points))
-            empty = np.zeros((0, num_points, 2))
-            self._resampled[num_points] = (
-                np.stack(centre) if centre else empty,
-                np.stack(left) if left else empty,
-                np.stack(right) if right else empty,
-            )
+            # A cache shared by every planning step: read-only.
+            arrays = [
+                read_only(np.stack(rows) if rows else np.zeros((0, num_points, 2))) for rows in (centre, left, right)
+            ]
+            self._resampled[num_points] = (arrays[0], arrays[1], arrays[2])
         return self._resampled[num_points]
 
 

@@ -3,18 +3,43 @@
 A :class:`Scene` is what both worlds produce: the nuPlan adapters convert devkit objects into it, the synthetic
 world generates it directly. Units are SI (m, s, rad, m/s, m/s^2); poses are ``(x, y, heading)`` in the global map
 frame; histories are ordered oldest first, the last row being the current frame.
+
+Every scene object owns its data: the arrays are checked, copied and made read-only at construction
+(:func:`~flowdrive_planner.validation.owned_array`), so what was validated is what is planned, whatever the caller
+writes into its own arrays afterwards. Values beyond the plausibility limits of :mod:`flowdrive_planner.validation`
+(:data:`~flowdrive_planner.validation.MAX_SPEED_MPS` and the others) are refused with a ``ValueError`` naming the
+field and the limit.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import numbers
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Mapping, Optional, Tuple
+from typing import Dict, Iterator, Mapping, Optional, Tuple
 
 import numpy as np
 
 from flowdrive_planner.map_view import Lane, MapView
-from flowdrive_planner.validation import check_array, check_enum, set_field
+from flowdrive_planner.validation import (
+    MAX_ACCELERATION_MPS2,
+    MAX_COORDINATE_M,
+    MAX_HEADING_RAD,
+    MAX_OBJECT_SIZE_M,
+    MAX_SPEED_MPS,
+    MAX_STEERING_ANGLE_RAD,
+    MAX_TIME_S,
+    MAX_YAW_RATE_RADPS,
+    MIN_FRAME_INTERVAL_S,
+    check_array,
+    check_enum,
+    check_ids,
+    check_magnitude,
+    owned_array,
+    read_only,
+    set_field,
+)
 
 __all__ = [
     "AgentTracks",
@@ -57,9 +82,42 @@ class TrafficLightStatus(IntEnum):
     UNKNOWN = 3
 
 
+def _check_global_poses(name: str, poses: np.ndarray) -> None:
+    """Plausibility of global poses ``[..., 3]``: positions within MAX_COORDINATE_M, headings within MAX_HEADING_RAD."""
+    check_magnitude(name, poses[..., :2], MAX_COORDINATE_M, "MAX_COORDINATE_M", "m", "|x|, |y|")
+    check_magnitude(name, poses[..., 2], MAX_HEADING_RAD, "MAX_HEADING_RAD", "rad", "|heading|")
+
+
+def _check_sizes(name: str, sizes: np.ndarray) -> None:
+    """Box (width, length) ``[..., 2]`` in [0, MAX_OBJECT_SIZE_M]."""
+    if np.any(sizes < 0):
+        raise ValueError(f"{name}: expected non-negative (width, length), got a negative size")
+    check_magnitude(name, sizes, MAX_OBJECT_SIZE_M, "MAX_OBJECT_SIZE_M", "m", "(width, length)")
+
+
+def _enum_codes(name: str, value: object, shape: Tuple[Optional[int], ...], enum: type) -> np.ndarray:
+    """Read-only int64 codes of ``enum`` (an IntEnum); strings are refused with the accepted codes named."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.dtype.kind in "USO" and raw.size and not all(isinstance(item, (int, np.integer)) for item in raw.flat):
+        members = ", ".join(f"{member.name} = {member.value}" for member in enum)  # type: ignore[attr-defined]
+        raise ValueError(f"{name}: expected integer {enum.__name__} codes ({members}), got {raw.dtype} values")
+    return read_only(check_enum(name, check_array(name, raw, shape), enum))
+
+
+def _bool_mask(name: str, value: object, shape: Tuple[Optional[int], ...]) -> np.ndarray:
+    """Read-only bool mask; numbers other than 0 / 1 (NaN included) are refused rather than read as True."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.dtype.kind in "iuf" and raw.size and not np.all((raw == 0) | (raw == 1)):
+        raise ValueError(f"{name}: expected booleans (or 0 / 1), got {raw.dtype} values other than 0 / 1")
+    return owned_array(name, raw, shape, dtype=bool)
+
+
 @dataclass(frozen=True)
 class VehicleParameters:
-    """Ego vehicle geometry [m]; the defaults are the nuPlan Chrysler Pacifica (``get_pacifica_parameters``)."""
+    """Ego vehicle geometry [m]; the defaults are the nuPlan Chrysler Pacifica (``get_pacifica_parameters``).
+
+    Every dimension is a finite number in (0, MAX_OBJECT_SIZE_M].
+    """
 
     width: float = 2.297
     front_length: float = 4.049
@@ -68,6 +126,17 @@ class VehicleParameters:
     rear_axle_to_center: float = 1.461
     cog_position_from_rear_axle: float = 1.67
     height: float = 1.777
+
+    def __post_init__(self) -> None:
+        for item in dataclasses.fields(self):
+            value = getattr(self, item.name)
+            number = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if not (number and 0 < float(value) <= MAX_OBJECT_SIZE_M):
+                raise ValueError(
+                    f"VehicleParameters.{item.name}: expected a finite number in (0, MAX_OBJECT_SIZE_M = "
+                    f"{MAX_OBJECT_SIZE_M:g}] m, got {value!r}"
+                )
+            set_field(self, item.name, float(value))
 
     @property
     def length(self) -> float:
@@ -98,20 +167,49 @@ class EgoState:
     vehicle: VehicleParameters = field(default_factory=VehicleParameters)
 
     def __post_init__(self) -> None:
-        time_s = check_array("EgoState.time_s", self.time_s, (None,))
+        time_s = owned_array("EgoState.time_s", self.time_s, (None,))
         frames = time_s.shape[0]
         if frames < 1:
             raise ValueError("EgoState.time_s: expected shape [H >= 1], got [0]")
-        if frames > 1 and not np.all(np.diff(time_s) > 0):
+        check_magnitude("EgoState.time_s", time_s, MAX_TIME_S, "MAX_TIME_S", "s")
+        steps = np.diff(time_s)
+        if frames > 1 and not np.all(steps > 0):
             raise ValueError(f"EgoState.time_s: expected strictly increasing timestamps, got {time_s.tolist()}")
+        if frames > 1 and not np.all(steps >= MIN_FRAME_INTERVAL_S):
+            first = int(np.argmin(steps))
+            raise ValueError(
+                f"EgoState.time_s: expected frames at least MIN_FRAME_INTERVAL_S = {MIN_FRAME_INTERVAL_S:g} s apart, "
+                f"got {steps[first]:g} s between frames {first} and {first + 1}"
+            )
         set_field(self, "time_s", time_s)
-        set_field(self, "rear_axle", check_array("EgoState.rear_axle", self.rear_axle, (frames, 3)))
-        set_field(self, "velocity", check_array("EgoState.velocity", self.velocity, (frames, 2)))
-        set_field(self, "acceleration", check_array("EgoState.acceleration", self.acceleration, (frames, 2)))
-        for name in ("steering_angle", "yaw_rate"):
+        rear_axle = owned_array("EgoState.rear_axle", self.rear_axle, (frames, 3))
+        _check_global_poses("EgoState.rear_axle", rear_axle)
+        set_field(self, "rear_axle", rear_axle)
+        velocity = owned_array("EgoState.velocity", self.velocity, (frames, 2))
+        check_magnitude("EgoState.velocity", velocity, MAX_SPEED_MPS, "MAX_SPEED_MPS", "m/s", "speeds", axis=True)
+        set_field(self, "velocity", velocity)
+        acceleration = owned_array("EgoState.acceleration", self.acceleration, (frames, 2))
+        check_magnitude(
+            "EgoState.acceleration",
+            acceleration,
+            MAX_ACCELERATION_MPS2,
+            "MAX_ACCELERATION_MPS2",
+            "m/s^2",
+            "|acceleration|",
+            axis=True,
+        )
+        set_field(self, "acceleration", acceleration)
+        limits = (
+            ("steering_angle", MAX_STEERING_ANGLE_RAD, "MAX_STEERING_ANGLE_RAD", "rad"),
+            ("yaw_rate", MAX_YAW_RATE_RADPS, "MAX_YAW_RATE_RADPS", "rad/s"),
+        )
+        for name, limit, limit_name, unit in limits:
             value = getattr(self, name)
-            value = np.zeros(frames) if value is None else check_array(f"EgoState.{name}", value, (frames,))
+            value = read_only(np.zeros(frames)) if value is None else owned_array(f"EgoState.{name}", value, (frames,))
+            check_magnitude(f"EgoState.{name}", value, limit, limit_name, unit)
             set_field(self, name, value)
+        if not isinstance(self.vehicle, VehicleParameters):
+            raise ValueError(f"EgoState.vehicle: expected VehicleParameters, got {type(self.vehicle).__name__}")
 
     @classmethod
     def from_current(
@@ -168,22 +266,25 @@ class AgentTracks:
     valid: np.ndarray
 
     def __post_init__(self) -> None:
-        ids = tuple(str(track_id) for track_id in self.track_ids)
+        ids = check_ids("AgentTracks.track_ids", self.track_ids)
         if len(set(ids)) != len(ids):
             raise ValueError(f"AgentTracks.track_ids: expected unique ids, got {len(ids) - len(set(ids))} duplicates")
         count = len(ids)
         set_field(self, "track_ids", ids)
-        types = check_array("AgentTracks.types", self.types, (count,))
-        set_field(self, "types", check_enum("AgentTracks.types", types, AgentType))
-        poses = check_array("AgentTracks.poses", self.poses, (count, None, 3))
+        set_field(self, "types", _enum_codes("AgentTracks.types", self.types, (count,), AgentType))
+        poses = owned_array("AgentTracks.poses", self.poses, (count, None, 3))
+        _check_global_poses("AgentTracks.poses", poses)
         frames = poses.shape[1]
         set_field(self, "poses", poses)
-        set_field(self, "velocities", check_array("AgentTracks.velocities", self.velocities, (count, frames, 2)))
-        sizes = check_array("AgentTracks.sizes", self.sizes, (count, frames, 2))
-        if np.any(sizes < 0):
-            raise ValueError("AgentTracks.sizes: expected non-negative (width, length), got a negative size")
+        velocities = owned_array("AgentTracks.velocities", self.velocities, (count, frames, 2))
+        check_magnitude(
+            "AgentTracks.velocities", velocities, MAX_SPEED_MPS, "MAX_SPEED_MPS", "m/s", "speeds", axis=True
+        )
+        set_field(self, "velocities", velocities)
+        sizes = owned_array("AgentTracks.sizes", self.sizes, (count, frames, 2))
+        _check_sizes("AgentTracks.sizes", sizes)
         set_field(self, "sizes", sizes)
-        set_field(self, "valid", check_array("AgentTracks.valid", self.valid, (count, frames), dtype=bool))
+        set_field(self, "valid", _bool_mask("AgentTracks.valid", self.valid, (count, frames)))
 
     @classmethod
     def empty(cls, num_frames: int = 21) -> AgentTracks:
@@ -221,13 +322,14 @@ class StaticObjects:
     sizes: np.ndarray
 
     def __post_init__(self) -> None:
-        types = check_array("StaticObjects.types", self.types, (None,))
+        types = _enum_codes("StaticObjects.types", self.types, (None,), StaticObjectType)
         count = types.shape[0]
-        set_field(self, "types", check_enum("StaticObjects.types", types, StaticObjectType))
-        set_field(self, "poses", check_array("StaticObjects.poses", self.poses, (count, 3)))
-        sizes = check_array("StaticObjects.sizes", self.sizes, (count, 2))
-        if np.any(sizes < 0):
-            raise ValueError("StaticObjects.sizes: expected non-negative (width, length), got a negative size")
+        set_field(self, "types", types)
+        poses = owned_array("StaticObjects.poses", self.poses, (count, 3))
+        _check_global_poses("StaticObjects.poses", poses)
+        set_field(self, "poses", poses)
+        sizes = owned_array("StaticObjects.sizes", self.sizes, (count, 2))
+        _check_sizes("StaticObjects.sizes", sizes)
         set_field(self, "sizes", sizes)
 
     @classmethod
@@ -239,22 +341,49 @@ class StaticObjects:
         return int(self.types.shape[0])
 
 
+class _FrozenStatus(Mapping[str, TrafficLightStatus]):
+    """A read-only lane id -> status mapping (picklable, equal to a dict with the same items)."""
+
+    def __init__(self, items: Dict[str, TrafficLightStatus]) -> None:
+        self._items = items
+
+    def __getitem__(self, key: str) -> TrafficLightStatus:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __repr__(self) -> str:
+        return repr(self._items)
+
+
 @dataclass(frozen=True)
 class TrafficLights:
-    """Traffic-light states at the current frame, keyed by lane(-connector) id; absent ids are UNKNOWN."""
+    """Traffic-light states at the current frame, keyed by lane(-connector) id; absent ids are UNKNOWN.
+
+    ``status`` is converted into a read-only mapping (``str`` ids, :class:`TrafficLightStatus` values).
+    """
 
     status: Mapping[str, TrafficLightStatus] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.status, Mapping):
+            raise ValueError(
+                "TrafficLights.status: expected a mapping lane id -> TrafficLightStatus, "
+                f"got {type(self.status).__name__}"
+            )
         converted = {}
         for lane_id, status in self.status.items():
             try:
                 converted[str(lane_id)] = TrafficLightStatus(status)
-            except ValueError:
+            except (TypeError, ValueError):
                 raise ValueError(
                     f"TrafficLights.status[{lane_id!r}]: expected a TrafficLightStatus, got {status!r}"
                 ) from None
-        set_field(self, "status", converted)
+        set_field(self, "status", _FrozenStatus(converted))
 
     def status_of(self, lane_id: str) -> TrafficLightStatus:
         """State of the light controlling ``lane_id`` (UNKNOWN if none is reported)."""
@@ -292,4 +421,5 @@ class Scene:
         for name, value, expected in checks:
             if not isinstance(value, expected):
                 raise ValueError(f"Scene.{name}: expected {expected.__name__}, got {type(value).__name__}")
-        set_field(self, "route_roadblock_ids", tuple(str(roadblock) for roadblock in self.route_roadblock_ids))
+        route = check_ids("Scene.route_roadblock_ids", self.route_roadblock_ids, "roadblock ids")
+        set_field(self, "route_roadblock_ids", route)

@@ -1,6 +1,9 @@
 """Checks shared by the dataclasses: every message names the field, the expected and the received.
 
-Arrays (the scene and feature boundaries): :func:`check_array`, :func:`check_finite`, :func:`check_enum`.
+Arrays (the scene and feature boundaries): :func:`check_array`, :func:`check_finite`, :func:`check_enum`;
+:func:`owned_array` (a checked, read-only copy (:func:`read_only`): what a scene object validated is what it keeps) and
+:func:`check_magnitude` (a plausibility bound, named in the message: :data:`MAX_SPEED_MPS` and the other limits
+below).
 Scalars and sequences (the settings dataclasses' ``__post_init__``): :func:`check_bool`, :func:`check_int`,
 :func:`check_number` (with :func:`check_positive`, :func:`check_non_negative`, :func:`check_probability`),
 :func:`check_one_of`, :func:`check_numbers`; :func:`check_fields` applies one of them to several fields.
@@ -19,12 +22,23 @@ from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple, Type
 import numpy as np
 
 __all__ = [
+    "MAX_ACCELERATION_MPS2",
+    "MAX_COORDINATE_M",
+    "MAX_HEADING_RAD",
+    "MAX_OBJECT_SIZE_M",
+    "MAX_SPEED_MPS",
+    "MAX_STEERING_ANGLE_RAD",
+    "MAX_TIME_S",
+    "MAX_YAW_RATE_RADPS",
+    "MIN_FRAME_INTERVAL_S",
     "check_array",
     "check_bool",
     "check_enum",
     "check_fields",
     "check_finite",
+    "check_ids",
     "check_int",
+    "check_magnitude",
     "check_non_negative",
     "check_number",
     "check_numbers",
@@ -32,10 +46,24 @@ __all__ = [
     "check_positive",
     "check_probability",
     "known_fields",
+    "owned_array",
+    "read_only",
     "set_field",
 ]
 
 V = TypeVar("V")
+
+# Plausibility limits of the scene objects (``scene.py``, ``map_view.py``): far beyond any road vehicle or map, so
+# that they refuse only garbage (a sensor glitch, a unit error, a fuzzer) with a message naming the limit.
+MAX_SPEED_MPS = 100.0  # [m/s] ego and agent speeds (360 km/h) and lane speed limits
+MAX_ACCELERATION_MPS2 = 100.0  # [m/s^2] ego acceleration magnitude (about 10 g)
+MAX_YAW_RATE_RADPS = 50.0  # [rad/s] ego yaw rate
+MAX_STEERING_ANGLE_RAD = 0.5 * math.pi  # [rad] ego front-wheel steering angle
+MAX_OBJECT_SIZE_M = 100.0  # [m] agent and static-object box width / length, ego vehicle dimensions
+MAX_COORDINATE_M = 1.0e7  # [m] |x|, |y| of every global position (UTM coordinates are below 1e7 m)
+MAX_HEADING_RAD = 1.0e3  # [rad] |heading| (wrapped or not; beyond this cos / sin lose their precision)
+MAX_TIME_S = 1.0e10  # [s] |timestamp| (the devkit's UNIX times are about 1.7e9 s)
+MIN_FRAME_INTERVAL_S = 1.0e-3  # [s] smallest step between two ego history frames
 
 
 def _shape_text(shape: Sequence[Optional[int]]) -> str:
@@ -54,11 +82,16 @@ def check_array(
     Raises:
         ValueError: naming ``name`` when the rank, a dimension or a value (NaN, inf) is wrong.
     """
+    if isinstance(value, np.ndarray) and value.dtype.kind == "c" and np.dtype(dtype).kind != "c":
+        raise ValueError(f"{name}: expected real values of shape {_shape_text(shape)}, got complex {value.dtype}")
     try:
         array = np.asarray(value, dtype=dtype)
-    except (TypeError, ValueError) as error:
+    except (TypeError, ValueError, OverflowError) as error:
+        kind = np.dtype(dtype).name
+        dtype_of = getattr(value, "dtype", None)
+        got = type(value).__name__ if dtype_of is None else f"{type(value).__name__} of dtype {dtype_of}"
         raise ValueError(
-            f"{name}: expected an array of shape {_shape_text(shape)}, got {type(value).__name__}"
+            f"{name}: expected an array of {kind} values of shape {_shape_text(shape)}, got {got} ({error})"
         ) from error
     expected_rank = len(shape)
     if array.ndim != expected_rank or any(
@@ -68,6 +101,42 @@ def check_array(
     if finite:
         check_finite(name, array)
     return array
+
+
+def owned_array(
+    name: str,
+    value: object,
+    shape: Sequence[Optional[int]],
+    dtype: type | np.dtype = np.float64,
+    finite: bool = True,
+) -> np.ndarray:
+    """:func:`check_array`, then a read-only copy: later writes by the caller do not reach it, and writes through
+    it raise ``ValueError: assignment destination is read-only`` (it is a view of a read-only copy, so its
+    ``WRITEABLE`` flag cannot be set back either)."""
+    return read_only(np.array(check_array(name, value, shape, dtype, finite), copy=True))
+
+
+def read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array``, which is made read-only too (no copy: pass an array nobody else holds); the
+    view's ``WRITEABLE`` flag cannot be set back, since its base is read-only."""
+    array.setflags(write=False)
+    view = array.view()
+    view.setflags(write=False)
+    return view
+
+
+def check_magnitude(
+    name: str, array: np.ndarray, limit: float, limit_name: str, unit: str, what: str = "|values|", axis: bool = False
+) -> None:
+    """Raise ``ValueError`` naming ``name`` and the limit ``limit_name = limit unit`` if an entry of ``array``
+    exceeds it in absolute value (``axis``: the Euclidean norm over the last axis, e.g. a speed from a velocity)."""
+    magnitude = np.hypot.reduce(array, axis=-1) if axis and array.size else np.abs(array)
+    if magnitude.size and not np.all(magnitude <= limit):
+        bad = np.argwhere(~(magnitude <= limit))[0].tolist()
+        raise ValueError(
+            f"{name}: expected {what} <= {limit_name} = {limit:g} {unit}, "
+            f"got {magnitude[tuple(bad)]:g} {unit} at index {bad}"
+        )
 
 
 def check_finite(name: str, array: np.ndarray) -> None:
@@ -84,6 +153,14 @@ def check_enum(name: str, values: np.ndarray, enum: Type[IntEnum]) -> np.ndarray
     if unknown.size:
         raise ValueError(f"{name}: expected values in {[m.name for m in enum]}, got unknown type {unknown[0]}")
     return values.astype(np.int64)
+
+
+def check_ids(name: str, value: object, what: str = "ids") -> Tuple[str, ...]:
+    """``value`` (a sequence of identifiers, not a string) as a tuple of ``str``; else ``ValueError``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, collections.abc.Iterable):
+        shown = f"the string {value!r}" if isinstance(value, (str, bytes)) else type(value).__name__
+        raise ValueError(f"{name}: expected a sequence of {what}, got {shown}")
+    return tuple(str(item) for item in value)
 
 
 def set_field(obj: object, name: str, value: object) -> None:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import pickle
 from typing import Any, Callable, Dict
 
 import numpy as np
 import pytest
+from shapely.geometry import Point
 
 from flowdrive_planner.scene import (
     AgentTracks,
@@ -185,3 +187,142 @@ def test_scene_checks_component_types() -> None:
         Scene(None)  # type: ignore[arg-type]
     scene = Scene(ego, route_roadblock_ids=[1, "b"])  # type: ignore[arg-type]
     assert scene.route_roadblock_ids == ("1", "b")
+
+
+def test_scene_objects_own_read_only_copies() -> None:
+    args, agent_args = _ego_args(), _agent_args()
+    ego, agents = EgoState(**args), AgentTracks(**agent_args)
+    lane_points = np.array([[0.0, 0.0], [10.0, 0.0]])
+    lane = Lane("l", lane_points, lane_points + np.array([0.0, 1.5]), lane_points - np.array([0.0, 1.5]), "rb")
+    statics = StaticObjects(np.array([0]), np.zeros((1, 3)), np.ones((1, 2)))
+    # The caller's later writes do not reach the objects ...
+    args["time_s"][-1], args["rear_axle"][-1, 0], agent_args["poses"][0, -1, 0] = np.nan, np.nan, np.nan
+    lane_points[0, 0] = np.nan
+    assert np.all(np.isfinite(ego.time_s)) and np.all(np.isfinite(ego.rear_axle)) and ego.time_s[-1] == 0.2
+    assert np.all(np.isfinite(agents.poses)) and lane.centerline[0, 0] == 0.0
+    # ... and nothing writes through them, nor makes them writable again.
+    arrays = [ego.time_s, ego.rear_axle, ego.velocity, ego.acceleration, ego.steering_angle, ego.yaw_rate]
+    arrays += [agents.types, agents.poses, agents.velocities, agents.sizes, agents.valid]
+    arrays += [statics.types, statics.poses, statics.sizes, lane.centerline, lane.left_boundary, lane.right_boundary]
+    arrays += list(MapView((lane,)).resampled(4))
+    for array in arrays:
+        with pytest.raises(ValueError, match="read-only"):
+            array[...] = 0
+        with pytest.raises(ValueError, match="WRITEABLE"):
+            array.setflags(write=True)
+    status = {"l": TrafficLightStatus.RED}
+    lights = TrafficLights(status)
+    status["l"] = TrafficLightStatus.GREEN
+    assert lights.status_of("l") is TrafficLightStatus.RED and lights.status == {"l": TrafficLightStatus.RED}
+    with pytest.raises(TypeError, match="does not support item assignment"):
+        lights.status["l"] = TrafficLightStatus.GREEN  # type: ignore[index]
+    assert pickle.loads(pickle.dumps(lights)) == lights
+
+
+@pytest.mark.parametrize(
+    ("build", "match"),
+    [
+        (
+            lambda: EgoState(**_with(_ego_args(), "velocity", _set_item((2, 0), 1e6))),
+            "velocity: expected speeds <= MAX_SPEED_MPS = 100 m/s, got 1e\\+06 m/s",
+        ),
+        (
+            lambda: EgoState(**_with(_ego_args(), "acceleration", _set_item((0, 1), -1e3))),
+            "acceleration: .*MAX_ACCELERATION_MPS2 = 100",
+        ),
+        (lambda: EgoState(**_ego_args(), yaw_rate=np.full(3, 60.0)), r"yaw_rate: .*MAX_YAW_RATE_RADPS = 50 rad/s"),
+        (lambda: EgoState(**_ego_args(), steering_angle=np.full(3, 2.0)), r"steering_angle: .*MAX_STEERING_ANGLE_RAD"),
+        (
+            lambda: EgoState(**_with(_ego_args(), "rear_axle", _set_item((1, 1), 2e7))),
+            r"rear_axle: expected \|x\|, \|y\| <= MAX_COORDINATE_M",
+        ),
+        (
+            lambda: EgoState(**_with(_ego_args(), "rear_axle", _set_item((1, 2), 1e9))),
+            r"rear_axle: expected \|heading\| <= MAX_HEADING_RAD",
+        ),
+        (
+            lambda: EgoState(**_with(_ego_args(), "time_s", lambda t: t * 1e-3)),
+            r"time_s: expected frames at least MIN_FRAME_INTERVAL_S = 0.001 s apart, got 0.0001 s between frames 0 "
+            "and 1",
+        ),
+        (lambda: EgoState(**_with(_ego_args(), "time_s", lambda t: t + 1e11)), r"time_s: .*MAX_TIME_S"),
+        (lambda: EgoState(**_ego_args(), vehicle="car"), r"EgoState.vehicle: expected VehicleParameters"),  # type: ignore[arg-type]
+        (
+            lambda: VehicleParameters(width=float("nan")),
+            r"VehicleParameters.width: expected a finite number in \(0, MAX_OBJECT_SIZE_M = 100\] m, got nan",
+        ),
+        (lambda: VehicleParameters(wheel_base=0.0), r"VehicleParameters.wheel_base"),
+        (
+            lambda: AgentTracks(**_with(_agent_args(), "velocities", _set_item((1, 0, 1), 500.0))),
+            r"AgentTracks.velocities: .*MAX_SPEED_MPS",
+        ),
+        (
+            lambda: AgentTracks(**_with(_agent_args(), "sizes", _set_item((0, 2, 1), 1e3))),
+            r"AgentTracks.sizes: .*MAX_OBJECT_SIZE_M = 100 m",
+        ),
+        (
+            lambda: AgentTracks(**_with(_agent_args(), "poses", _set_item((0, 0, 0), -1e8))),
+            r"AgentTracks.poses: .*MAX_COORDINATE_M",
+        ),
+        (
+            lambda: AgentTracks(**_with(_agent_args(), "valid", lambda v: np.where(v, np.nan, 0.0))),
+            r"AgentTracks.valid: expected booleans",
+        ),
+        (
+            lambda: AgentTracks(**_with(_agent_args(), "types", lambda t: np.array(["VEHICLE", "car"]))),
+            r"AgentTracks.types: expected integer AgentType codes \(VEHICLE = 0, PEDESTRIAN = 1, BICYCLE = 2\), "
+            "got <U7",
+        ),
+        (
+            lambda: StaticObjects(np.array([0]), np.zeros((1, 3)), np.full((1, 2), 101.0)),
+            r"StaticObjects.sizes: .*MAX_OBJECT_SIZE_M",
+        ),
+        (
+            lambda: StaticObjects(np.array([0]), np.array([[0.0, 0.0, 1e4]]), np.ones((1, 2))),
+            r"StaticObjects.poses: .*MAX_HEADING_RAD",
+        ),
+        (lambda: _lane("x", 0.0, 2e7), r"Lane\[x\].centerline: expected \|x\|, \|y\| <= MAX_COORDINATE_M = 1e\+07 m"),
+        (
+            lambda: Lane(
+                "x",
+                np.array([[0.0, 0.0], [1.0, 0.0]]),
+                np.array([[0.0, 1.0], [1.0, 1.0]]),
+                np.zeros((2, 2)),
+                "rb",
+                150.0,
+            ),
+            r"Lane\[x\].speed_limit_mps: .*MAX_SPEED_MPS = 100 m/s",
+        ),
+        (
+            lambda: Scene(EgoState(**_ego_args()), route_roadblock_ids="rb0"),
+            r"Scene.route_roadblock_ids: expected a sequence",
+        ),  # type: ignore[arg-type]
+        (lambda: MapView(drivable_area=(np.zeros((3, 2)),)), r"MapView.drivable_area\[0\]: expected a shapely Polygon"),  # type: ignore[arg-type]
+    ],
+)
+def test_implausible_values_are_refused_naming_the_limit(build: Callable[[], object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
+@pytest.mark.parametrize(
+    ("left", "right", "kind"),
+    [
+        ([[1.0, 2.0], [1.0, 2.0]], [[1.0, 2.0], [1.0, 2.0]], "Point"),  # every polyline collapses to one point
+        ([[0.0, 0.0], [5.0, 0.0]], [[0.0, 0.0], [5.0, 0.0]], "LineString"),  # both boundaries on one line
+    ],
+)
+def test_degenerate_lane_is_refused_at_construction(left: list, right: list, kind: str) -> None:
+    centre = np.array(left)
+    with pytest.raises(ValueError, match=rf"Lane\[d\].polygon: expected a lane area > 0 m\^2, got a {kind} of area 0"):
+        Lane("d", centre, np.array(left), np.array(right), "rb")
+    with pytest.raises(ValueError, match=r"Lane\[d\].polygon: expected a shapely Polygon or None, got Point"):
+        Lane("d", np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), "rb", polygon=Point(0.0, 0.0))  # type: ignore[arg-type]
+
+
+def test_plausible_limits_accept_real_values() -> None:
+    times = 1.7e9 + np.arange(3) * 0.05  # devkit UNIX times, 20 Hz
+    ego = EgoState(times, np.array([[6.6e5, 4.0e6, 3.1]] * 3), np.full((3, 2), 40.0), np.full((3, 2), 9.0))
+    assert ego.speed == pytest.approx(np.hypot(40.0, 40.0))
+    trucks = AgentTracks(**_with(_agent_args(), "sizes", lambda s: s * 25.0))
+    assert trucks.sizes.max() == 25.0

@@ -305,7 +305,7 @@ class FlowDriveCore:
                     f"non-finite candidates from the sampler ({int((~torch.isfinite(local)).sum())} values)"
                 )
             speed_limit = speed_limit_at_ego(progress.lane, config.default_speed_limit_mps)
-            velocity = torch.as_tensor(scene.ego.velocity[-1], dtype=torch.float64)
+            velocity = torch.tensor(np.array(scene.ego.velocity[-1]), dtype=torch.float64)  # scene arrays: read-only
             processed = self.postprocessor(local, velocity, speed_limit)
             candidates = processed.detach().cpu().numpy().astype(np.float64)
             if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
