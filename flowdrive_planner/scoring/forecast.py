@@ -1,12 +1,13 @@
 """Scene -> :class:`~flowdrive_planner.scoring.context.ScoringContext`: constant-velocity forecasts and the map.
 
-Forecast (PDM with the FlowDrive velocity fix): objects farther than ``map_radius_m`` from the ego box centre are
-dropped, then the nearest 50 vehicles, 25 pedestrians, 10 bicycles and 50 static objects are kept. Agents
-translate without rotating along their velocity vector when faster than 0.5 m/s, otherwise along their heading
-(flipped when moving backwards) at their speed; footprints are evaluated every ``hold_steps`` steps and held in
-between. Map: the lanes and connectors within ``drivable_radius_m`` (default: ``map_radius_m``) of the ego box
-centre form the drivable area (route flags and speed limits per lane), lane connectors stand in for intersections,
-and red lights on route connectors become red-light polygons.
+Forecast (PDM with the FlowDrive velocity fix): agents not observed in the current frame (tracks without frames
+included) and objects farther than ``map_radius_m`` from the ego box centre are dropped, then the nearest 50
+vehicles, 25 pedestrians, 10 bicycles and 50 static objects are kept. Agents translate without rotating along their
+velocity vector when faster than 0.5 m/s, otherwise along their heading (flipped when moving backwards) at their
+speed; footprints are evaluated every ``hold_steps`` steps and held in between. Map: the lanes and connectors within
+``drivable_radius_m`` (default: ``map_radius_m``) of the ego box centre form the drivable area (route flags and
+speed limits per lane), lane connectors stand in for intersections, and red lights on route connectors become
+red-light polygons.
 """
 
 from __future__ import annotations
@@ -99,7 +100,7 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
     velocities: List[np.ndarray] = []
     agent_flags: List[np.ndarray] = []
     stopped_flags: List[np.ndarray] = []
-    if len(agents):
+    if len(agents) and agents.num_frames:  # agents without frames were never observed: nothing to forecast
         valid = agents.valid[:, -1]
         poses, speeds_now = agents.poses[:, -1], agents.velocities[:, -1]
         distances = np.hypot(poses[:, 0] - ego_center[0], poses[:, 1] - ego_center[1])

@@ -59,7 +59,7 @@ _KIND = {
 def scene_obstacles(scene: Scene) -> Obstacles:
     """Agents valid in the current frame and static objects of ``scene`` as obstacle rows."""
     agents, statics = scene.agents, scene.static_objects
-    rows = np.flatnonzero(agents.valid[:, -1]) if len(agents) else np.zeros(0, np.int64)
+    rows = np.flatnonzero(agents.valid[:, -1]) if len(agents) and agents.num_frames else np.zeros(0, np.int64)
     parts = []
     if rows.size:
         parts.append(
