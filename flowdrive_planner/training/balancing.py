@@ -20,10 +20,11 @@ import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Literal, Optional, Sequence, Tuple, Union
+from typing import Any, BinaryIO, Dict, Literal, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from flowdrive_planner.atomic_files import atomic_write
 from flowdrive_planner.features.normalize import NormalizationStats
 
 __all__ = [
@@ -133,18 +134,21 @@ class ClusterModel:
     def save(self, path: PathLike) -> Path:
         """Write ``.json`` or ``.npz`` (chosen by the suffix) atomically; returns the path."""
         target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        temporary = target.with_name(f".{target.name}.tmp")
         if target.suffix == ".json":
-            temporary.write_text(json.dumps(self.to_dict()) + "\n")
+            data = (json.dumps(self.to_dict()) + "\n").encode()
+
+            def write(stream: BinaryIO) -> None:
+                stream.write(data)
+
         elif target.suffix == ".npz":
             meta = json.dumps({"format": FORMAT, "seed": self.seed, "extra": self.extra})
-            with open(temporary, "wb") as stream:
+
+            def write(stream: BinaryIO) -> None:
                 np.savez(stream, centers=self.centers, counts=self.counts, meta=np.array(meta))
+
         else:
             raise ValueError(f"ClusterModel.save: expected a .json or .npz path, got {target}")
-        os.replace(temporary, target)
-        return target
+        return atomic_write(target, write)
 
     @classmethod
     def load(cls, path: PathLike) -> ClusterModel:

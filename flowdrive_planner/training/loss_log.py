@@ -3,7 +3,8 @@
 Columns: ``step, epoch, loss, lr, grad_norm, samples, elapsed_s``. ``loss`` is the mean over the step's
 micro-batches and all ranks; ``lr`` the rate the step used; ``grad_norm`` the global gradient L2 norm before
 clipping; ``samples`` the samples seen by all ranks so far; ``elapsed_s`` the wall time of this process so far.
-After a resume, :meth:`LossLog.rewind` drops the rows beyond the checkpoint (and a torn last line of a killed run).
+When a run starts, :meth:`LossLog.rewind` drops the rows beyond its starting step (the checkpoint it resumes from, or
+all of them at step 0) and a torn last line of a killed run, so no step is logged twice.
 """
 
 from __future__ import annotations
@@ -11,7 +12,9 @@ from __future__ import annotations
 import csv
 import os
 from pathlib import Path
-from typing import Dict, List, Mapping, Union
+from typing import BinaryIO, Dict, List, Mapping, Union
+
+from flowdrive_planner.atomic_files import atomic_write
 
 __all__ = ["COLUMNS", "LossLog", "read_loss_log"]
 
@@ -46,16 +49,19 @@ class LossLog:
         self.enabled = bool(enabled)
 
     def rewind(self, step: int) -> None:
-        """Keep only the complete rows with ``step <= step`` (atomic rewrite)."""
+        """Keep only the complete rows with ``step <= step`` (atomic rewrite; no rewrite when nothing changes)."""
         if not self.enabled or not self.path.is_file():
             return
         rows = [row for row in read_loss_log(self.path) if row["step"] <= step]
-        temporary = self.path.with_name(f".{self.path.name}.tmp")
-        with open(temporary, "w", newline="") as stream:
-            stream.write(",".join(COLUMNS) + "\n")
-            for row in rows:
-                stream.write(",".join(_format(row[name]) for name in COLUMNS) + "\n")
-        os.replace(temporary, self.path)
+        lines = [",".join(COLUMNS)] + [",".join(_format(row[name]) for name in COLUMNS) for row in rows]
+        data = "".join(line + "\n" for line in lines).encode()
+        if self.path.read_bytes() == data:
+            return
+
+        def write(stream: BinaryIO) -> None:
+            stream.write(data)
+
+        atomic_write(self.path, write)
 
     def append(self, row: Mapping[str, float]) -> None:
         """Write one row (header first if the file is new)."""
@@ -64,10 +70,15 @@ class LossLog:
         missing = [name for name in COLUMNS if name not in row]
         if missing:
             raise ValueError(f"LossLog.append: missing columns {missing}")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        new = not self.path.is_file() or self.path.stat().st_size == 0
-        with open(self.path, "a", newline="") as stream:
-            if new:
-                stream.write(",".join(COLUMNS) + "\n")
-            stream.write(",".join(_format(row[name]) for name in COLUMNS) + "\n")
-            stream.flush()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            new = not self.path.is_file() or self.path.stat().st_size == 0
+            with open(self.path, "a", newline="") as stream:
+                if new:
+                    stream.write(",".join(COLUMNS) + "\n")
+                stream.write(",".join(_format(row[name]) for name in COLUMNS) + "\n")
+                stream.flush()
+        except OSError as error:  # a full disk: name the file (a torn line is dropped by the next rewind)
+            if error.errno is None or error.filename is not None:
+                raise
+            raise OSError(error.errno, error.strerror, str(self.path)) from error

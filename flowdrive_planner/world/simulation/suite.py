@@ -14,11 +14,12 @@ import logging
 from contextlib import closing
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import BinaryIO, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
+from flowdrive_planner.atomic_files import atomic_write
 from flowdrive_planner.config_files import config_file
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 from flowdrive_planner.world.parallel import map_tasks
@@ -149,6 +150,11 @@ def results_payload(scores: Sequence[ScenarioScore], meta: Dict[str, object]) ->
 
 
 def write_results(path: Path, scores: Sequence[ScenarioScore], meta: Dict[str, object]) -> None:
-    """JSON (:func:`results_payload`) with the settings, the per-type table and every scenario's fields."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(results_payload(scores, meta), indent=2, sort_keys=True) + "\n")
+    """JSON (:func:`results_payload`) with the settings, the per-type table and every scenario's fields; written
+    atomically (no torn file after a full disk or a kill)."""
+    data = (json.dumps(results_payload(scores, meta), indent=2, sort_keys=True) + "\n").encode()
+
+    def write(stream: BinaryIO) -> None:
+        stream.write(data)
+
+    atomic_write(path, write)
