@@ -10,30 +10,37 @@ The official format (``flow_drive_model.pth``) holds two diffusers ``EMAModel`` 
 ``shadow_params`` are *positional* lists in ``module.parameters()`` order: ``ema_encoder_state_dict`` (152 tensors)
 and ``ema_decoder_state_dict`` (99; older files call it ``ema_state_dict``). The official decoder predicts
 noise - data; ours predicts data - noise, so import and export negate the final output Linear.
+
+Loading checks before it builds anything: the stored tensors against the shapes the stored config implies (on
+``meta`` tensors, :mod:`flowdrive_planner.model.shapes`, so a config claiming huge sizes costs no memory), and every
+weight for NaN / inf (refused unless ``allow_non_finite=True``). Writes are atomic and leave no temporary file on
+an error; a full disk is an ``OSError`` naming the file.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, BinaryIO, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import torch
 from torch import nn
 
+from flowdrive_planner.atomic_files import atomic_write
 from flowdrive_planner.features.normalize import NormalizationStats
 from flowdrive_planner.model.config import ModelConfig
 from flowdrive_planner.model.decoder import TrajectoryDecoder
 from flowdrive_planner.model.net import FlowDriveNet
+from flowdrive_planner.model.shapes import shape_only_network
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "CheckpointContents",
     "CheckpointError",
+    "check_finite_weights",
     "check_state_dict",
     "export_official_checkpoint",
     "import_official_checkpoint",
@@ -83,19 +90,38 @@ def _check_plain(value: Any, where: str) -> None:
 
 
 def _atomic_save(payload: Dict[str, Any], path: PathLike) -> Path:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            torch.save(payload, stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+    """``torch.save`` through :func:`~flowdrive_planner.atomic_files.atomic_write` (fsynced; a full disk is an
+    ``OSError`` naming ``path`` and leaves no temporary file)."""
+
+    def write(stream: BinaryIO) -> None:
+        torch.save(payload, stream)
+
+    return atomic_write(path, write, fsync=True)
+
+
+def _non_finite(value: Any, where: str, found: List[str]) -> List[str]:
+    """Append to ``found`` the places under ``value`` (nested dicts / lists) holding a non-finite float tensor."""
+    if isinstance(value, torch.Tensor):
+        if (value.is_floating_point() or value.is_complex()) and not value.is_meta and not bool(value.isfinite().all()):
+            found.append(where)
+    elif isinstance(value, Mapping):
+        for key, item in value.items():
+            _non_finite(item, f"{where}[{key!r}]", found)
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            _non_finite(item, f"{where}[{index}]", found)
+    return found
+
+
+def check_finite_weights(value: Any, where: str, name: str = "weights") -> None:
+    """Raise :class:`CheckpointError` naming every tensor under ``value`` (a state dict, an EMA state, a list of
+    tensors) that holds NaN or inf; ``name`` says what ``value`` is in the message."""
+    found = _non_finite(value, name, [])
+    if found:
+        raise CheckpointError(
+            f"{where}: non-finite values (NaN or inf) in {_names(found)}; refusing to load them "
+            "(allow_non_finite=True loads them anyway)"
+        )
 
 
 def save_checkpoint(
@@ -162,14 +188,18 @@ def check_state_dict(state: Mapping[str, Any], net: nn.Module, where: str) -> No
         )
 
 
-def read_checkpoint(path: PathLike, map_location: Any = "cpu") -> CheckpointContents:
+def read_checkpoint(path: PathLike, map_location: Any = "cpu", allow_non_finite: bool = False) -> CheckpointContents:
     """Load a checkpoint written by :func:`save_checkpoint`: the network (eval mode), EMA state and extras.
+
+    The stored tensors are compared with the shapes the stored config implies (:func:`shape_only_network`: no
+    memory) before the network is built, so a config that does not match its tensors costs nothing whatever
+    sizes it claims. Weights or EMA values with NaN or inf are refused unless ``allow_non_finite``.
 
     Raises:
         FileNotFoundError: no file at ``path``.
         CheckpointError: not a torch file, an official checkpoint (use ``flowdrive import-official``), another
-            format, a newer format version, or a state dict that does not match its config (missing/unexpected
-            keys or shapes are named).
+            format, a newer format version, a state dict that does not match its config (missing/unexpected
+            keys or shapes are named), or non-finite weights (named).
     """
     payload = _torch_load(path, map_location)
     if isinstance(payload, Mapping) and (
@@ -199,16 +229,19 @@ def read_checkpoint(path: PathLike, map_location: Any = "cpu") -> CheckpointCont
         stats = NormalizationStats.from_dict(payload["normalization"])
     except (TypeError, ValueError, KeyError) as error:
         raise CheckpointError(f"checkpoint {path}: invalid config or normalization ({error})") from error
+    check_state_dict(payload["state_dict"], shape_only_network(config, stats), f"checkpoint {path}")
+    if not allow_non_finite:
+        check_finite_weights(payload["state_dict"], f"checkpoint {path}", "state_dict")
+        check_finite_weights(payload.get("ema_state"), f"checkpoint {path}", "ema_state")
     net = FlowDriveNet(config, stats)
-    check_state_dict(payload["state_dict"], net, f"checkpoint {path}")
     net.load_state_dict(payload["state_dict"], strict=True)
     net.eval()
     return CheckpointContents(net, payload.get("ema_state"), dict(payload.get("extra") or {}), version)
 
 
-def load_checkpoint(path: PathLike, map_location: Any = "cpu") -> FlowDriveNet:
-    """The network stored by :func:`save_checkpoint` (eval mode); see :func:`read_checkpoint` for errors."""
-    return read_checkpoint(path, map_location).net
+def load_checkpoint(path: PathLike, map_location: Any = "cpu", allow_non_finite: bool = False) -> FlowDriveNet:
+    """The network stored by :func:`save_checkpoint` (eval mode); see :func:`read_checkpoint` for the checks."""
+    return read_checkpoint(path, map_location, allow_non_finite).net
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -249,14 +282,18 @@ def _copy_shadow(target: List[Tuple[str, nn.Parameter]], shadow: List[Any], wher
 
 
 def import_official_checkpoint(
-    path: PathLike, config: Optional[ModelConfig] = None, stats: Optional[NormalizationStats] = None
+    path: PathLike,
+    config: Optional[ModelConfig] = None,
+    stats: Optional[NormalizationStats] = None,
+    allow_non_finite: bool = False,
 ) -> FlowDriveNet:
     """Build a :class:`FlowDriveNet` from an official ``.pth`` (EMA weights), in eval mode.
 
     The positional shadow lists are checked (count and every shape against our registration order), copied, and
     the final output Linear is negated (official velocity = noise - data, ours = data - noise). ``config`` may
     set flags (e.g. ``first_token_always_valid=True`` for the official behaviour in scenes without a first
-    neighbour); parameters the official network lacks keep their initial values.
+    neighbour); parameters the official network lacks keep their initial values. Shadow tensors with NaN or inf
+    are refused unless ``allow_non_finite``.
     """
     payload = _torch_load(path, "cpu")
     if not isinstance(payload, Mapping):
@@ -268,6 +305,9 @@ def import_official_checkpoint(
     net = FlowDriveNet(config, stats)
     encoder_key, encoder_shadow = _shadow_list(payload, (OFFICIAL_ENCODER_KEY,), path)
     decoder_key, decoder_shadow = _shadow_list(payload, OFFICIAL_DECODER_KEYS, path)
+    if not allow_non_finite:
+        check_finite_weights(encoder_shadow, f"official checkpoint {path}", f"{encoder_key}.shadow_params")
+        check_finite_weights(decoder_shadow, f"official checkpoint {path}", f"{decoder_key}.shadow_params")
     _copy_shadow(_official_parameters(net.encoder), encoder_shadow, f"{path}: {encoder_key}.shadow_params")
     decoder_target = _official_parameters(net.decoder, TrajectoryDecoder.EXTRA_PREFIXES)
     _copy_shadow(decoder_target, decoder_shadow, f"{path}: {decoder_key}.shadow_params")

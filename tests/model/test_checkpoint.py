@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import pickle
 from pathlib import Path
 from typing import Any, Dict
@@ -20,7 +21,10 @@ from flowdrive_planner.model import (
     read_checkpoint,
     save_checkpoint,
 )
+from flowdrive_planner.model import checkpoint as checkpoint_module
+from tests.disk_full import file_size_limit
 from tests.model.scenes import scene_batch, shared_net
+from tests.training.helpers import TINY
 
 
 def _outputs(net: FlowDriveNet) -> torch.Tensor:
@@ -187,3 +191,68 @@ def test_import_with_extra_parameters_keeps_them_at_init(tmp_path: Path) -> None
     flagged = import_official_checkpoint(path, config=ModelConfig(decoder_sees_ego_kinematics=True))
     assert not flagged.decoder.ego_kinematics_emb.weight.any()  # type: ignore[union-attr]
     assert torch.equal(flagged.decoder.pos_emb, net.decoder.pos_emb)
+
+
+def test_a_config_claiming_huge_sizes_is_refused_before_any_network_is_built(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A small real checkpoint whose config is edited to hidden_dim 65536 (the real network would take ~20 GB).
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        small = FlowDriveNet(TINY)
+    path = save_checkpoint(tmp_path / "small.pt", small)
+    payload: Dict[str, Any] = torch.load(path, weights_only=True)
+    payload["config"]["hidden_dim"] = 65536
+    huge = tmp_path / "huge.pt"
+    torch.save(payload, huge)
+
+    def never(*args: Any, **kwargs: Any) -> FlowDriveNet:
+        raise AssertionError("the network was built before the shapes were checked")
+
+    monkeypatch.setattr(checkpoint_module, "FlowDriveNet", never)
+    with pytest.raises(CheckpointError) as error:
+        read_checkpoint(huge)
+    message = str(error.value)
+    assert "state_dict does not match the network built from its config" in message
+    assert "encoder.lane_encoder.emb_project.fc1.bias: expected (65536,), got (32,)" in message
+
+
+def _nan_weight(payload: Dict[str, Any]) -> None:
+    payload["state_dict"]["decoder.pos_emb"][0, 0, 0] = float("nan")
+
+
+def test_non_finite_weights_are_refused_unless_allowed(tmp_path: Path) -> None:
+    bad = _tampered(tmp_path, _nan_weight)
+    for load in (read_checkpoint, load_checkpoint):
+        with pytest.raises(
+            CheckpointError, match=r"non-finite values \(NaN or inf\) in \[state_dict\['decoder.pos_emb'\]\]"
+        ):
+            load(bad)
+    net = load_checkpoint(bad, allow_non_finite=True)
+    assert torch.isnan(net.decoder.pos_emb).sum() == 1
+
+    def infinite_ema(payload: Dict[str, Any]) -> None:
+        payload["ema_state"] = {"shadow": {"decoder.pos_emb": torch.full((2,), float("inf"))}, "num_updates": 3}
+
+    with pytest.raises(CheckpointError, match=r"in \[ema_state\['shadow'\]\['decoder.pos_emb'\]\]"):
+        read_checkpoint(_tampered(tmp_path, infinite_ema))
+    assert read_checkpoint(_tampered(tmp_path, infinite_ema), allow_non_finite=True).ema_state is not None
+
+
+def test_non_finite_official_weights_are_refused_unless_allowed(tmp_path: Path) -> None:
+    path = export_official_checkpoint(tmp_path / "official.pth", shared_net(0))
+    payload = torch.load(path, weights_only=True)
+    payload["ema_decoder_state_dict"]["shadow_params"][3][0] = float("nan")
+    torch.save(payload, path)
+    with pytest.raises(CheckpointError, match=r"non-finite .* in \[ema_decoder_state_dict.shadow_params\[3\]\]"):
+        import_official_checkpoint(path)
+    assert import_official_checkpoint(path, allow_non_finite=True) is not None
+
+
+def test_a_full_disk_during_a_save_keeps_the_old_file_and_leaves_no_temporary(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path / "net.pt", shared_net(0))
+    before = path.read_bytes()
+    with file_size_limit(len(before) // 2), pytest.raises(OSError) as error:  # torch.save: RuntimeError inside
+        save_checkpoint(path, shared_net(9))
+    assert error.value.errno == errno.EFBIG and error.value.filename == str(path)
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["net.pt"]
