@@ -111,19 +111,44 @@ class TrainingConfig:
         return from_mapping(cls, mapping)
 
 
-def load_training_config(path: Optional[PathLike] = None, overrides: Sequence[str] = ()) -> TrainingConfig:
-    """Read a YAML file (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides."""
-    from omegaconf import OmegaConf
+def _config_error(what: str, error: Exception) -> ValueError:
+    """A YAML / OmegaConf error as one line (their messages continue with the full key and object type)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return ValueError(f"{what}: {lines[0] if lines else type(error).__name__} ({type(error).__name__})")
 
+
+def load_training_config(path: Optional[PathLike] = None, overrides: Sequence[str] = ()) -> TrainingConfig:
+    """Read a YAML file (or the defaults when ``path`` is None) and apply ``key.sub=value`` overrides.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: a file or override that does not parse or merge (YAML syntax, an interpolation, a list where
+            a section belongs: one line naming it), an unknown key or a value of the wrong type.
+    """
+    import yaml
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    problems = (OmegaConfBaseException, yaml.YAMLError)
     base: Any = OmegaConf.create(TrainingConfig().to_dict())
     if path is not None:
         source = Path(path)
         if not source.is_file():
             raise FileNotFoundError(f"training config {source}: no such file")
-        base = OmegaConf.merge(base, OmegaConf.load(source))
+        try:
+            base = OmegaConf.merge(base, OmegaConf.load(source))
+        except problems as error:
+            raise _config_error(f"training config {source}", error) from error
     bad = [item for item in overrides if "=" not in item]
     if bad:
         raise ValueError(f"training config overrides: expected key=value, got {bad}")
-    if overrides:
-        base = OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))
-    return TrainingConfig.from_dict(OmegaConf.to_container(base, resolve=True))  # type: ignore[arg-type]
+    for item in overrides:  # one at a time, so that the message names the override at fault
+        try:
+            base = OmegaConf.merge(base, OmegaConf.from_dotlist([item]))
+        except problems as error:
+            raise _config_error(f"training config override {item!r}", error) from error
+    try:
+        mapping = OmegaConf.to_container(base, resolve=True)
+    except problems as error:
+        raise _config_error("training config (file and overrides)", error) from error
+    return TrainingConfig.from_dict(mapping)  # type: ignore[arg-type]

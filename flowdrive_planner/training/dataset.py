@@ -6,7 +6,9 @@ official key names (``FlowDriveFeatures.from_official_dict``) plus ``ego_agent_f
 
 * :class:`ShardedDataset` reads ``index.json`` + ``shard_*.npz`` (``flowdrive_planner.world.synthetic.export``). Shards
   are opened lazily, memory-mapped (their members are stored uncompressed), at most ``max_open_shards`` at a time
-  per process; nothing is opened before the first item is read, so DataLoader workers open their own.
+  per process; nothing is opened before the first item is read, so DataLoader workers open their own. The first
+  time a process opens a shard, the CRC-32 of every member is checked (a memory map would skip it): corrupted bytes
+  are a ``ValueError`` naming the shard before any of its samples is used.
 * :class:`OfficialNpzDataset` reads one ``.npz`` per sample (the official preprocessing output).
 
 :func:`open_dataset` picks the reader from a path; :func:`collate_samples` stacks samples into a
@@ -18,10 +20,12 @@ from __future__ import annotations
 import bisect
 import json
 import os
+import zipfile
+import zlib
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Set, Tuple, Union
 
 import numpy as np
 import torch
@@ -129,6 +133,10 @@ class TrainingDataset(Dataset):
         """All scenario types (N)."""
         raise NotImplementedError
 
+    def sample_source(self, index: int) -> str:
+        """Where sample ``index`` is stored, for messages (a file, or a shard and its row)."""
+        return f"sample {self._check_index(index)}"
+
     def _check_index(self, index: int) -> int:
         size = len(self)
         if not -size <= index < size:
@@ -177,6 +185,7 @@ class ShardedDataset(TrainingDataset):
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64).tolist()
         self.max_open_shards = int(max_open_shards)
         self._open: OrderedDict[int, Dict[str, np.ndarray]] = OrderedDict()
+        self._verified: Set[int] = set()  # shards whose CRC-32 this process has checked
 
     def __getstate__(self) -> Dict[str, Any]:
         state = dict(self.__dict__)
@@ -190,7 +199,8 @@ class ShardedDataset(TrainingDataset):
         if shard in self._open:
             self._open.move_to_end(shard)
             return self._open[shard]
-        arrays = open_npz(self.files[shard])
+        arrays = open_npz(self.files[shard], verify=shard not in self._verified)
+        self._verified.add(shard)
         size = self.offsets[shard + 1] - self.offsets[shard]
         if FUTURE_KEY not in arrays or arrays[FUTURE_KEY].shape[0] != size:
             got = list(arrays[FUTURE_KEY].shape) if FUTURE_KEY in arrays else "no such key"
@@ -212,13 +222,19 @@ class ShardedDataset(TrainingDataset):
         shard, row = self.locate(index)
         return _sample(self._shard(shard), row, self._check_index(index), f"{self.files[shard]}[{row}]")
 
+    def sample_source(self, index: int) -> str:
+        shard, row = self.locate(index)
+        return f"{self.files[shard].name}[{row}]"
+
     def futures(self) -> np.ndarray:
-        return np.concatenate([np.array(open_npz(f)[FUTURE_KEY], dtype=np.float32) for f in self.files])
+        return np.concatenate(
+            [np.array(open_npz(f, verify=(FUTURE_KEY,))[FUTURE_KEY], dtype=np.float32) for f in self.files]
+        )
 
     def scenario_types(self) -> List[str]:
         types: List[str] = []
         for file in self.files:
-            arrays = open_npz(file)
+            arrays = open_npz(file, verify=(TYPE_KEY,))
             count = arrays[FUTURE_KEY].shape[0]
             kinds = arrays.get(TYPE_KEY)
             types.extend([str(k) for k in np.asarray(kinds).tolist()] if kinds is not None else ["unknown"] * count)
@@ -240,12 +256,18 @@ class OfficialNpzDataset(TrainingDataset):
         path = self.files[index]
         if not path.is_file():
             raise FileNotFoundError(f"OfficialNpzDataset: {path}: no such file")
-        with np.load(path, allow_pickle=False) as archive:
-            return {k: archive[k] for k in (keys if keys is not None else archive.files) if k in archive.files}
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                return {k: archive[k] for k in (keys if keys is not None else archive.files) if k in archive.files}
+        except (zipfile.BadZipFile, EOFError, zlib.error) as error:  # the zip reader checks every CRC-32
+            raise ValueError(f"OfficialNpzDataset: {path}: corrupt file ({error})") from error
 
     def __getitem__(self, index: int) -> TrainingSample:
         index = self._check_index(index)
         return _sample(self._load(index), None, index, str(self.files[index]))
+
+    def sample_source(self, index: int) -> str:
+        return str(self.files[self._check_index(index)])
 
     def futures(self) -> np.ndarray:
         futures = []

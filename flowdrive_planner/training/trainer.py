@@ -13,12 +13,17 @@ Run folder (``loop.output_dir``): ``checkpoints/step_*.pt`` (every ``checkpoint_
 last ``keep_last`` kept), ``losses.csv``, ``clusters.npz`` (when fitted here) and ``model.pt`` (the EMA weights,
 a plain :func:`~flowdrive_planner.model.checkpoint.save_checkpoint` file, written when ``max_steps`` is reached).
 With ``resume`` the newest checkpoint restores the model, EMA, optimizer, schedule, sampler position (epoch and
-batch) and every rank's random streams, so a resumed run repeats the uninterrupted one's losses.
+batch) and every rank's random streams, so a resumed run repeats the uninterrupted one's losses; ``losses.csv`` is
+cut back to the step the run starts from (0 without a checkpoint), and temporary files of killed writes are removed.
+
+A non-finite loss or gradient norm stops the run before the optimizer step with a
+:class:`~flowdrive_planner.training.non_finite.NonFiniteTrainingError` naming the step and the batch's samples.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
@@ -31,6 +36,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
+from flowdrive_planner.atomic_files import remove_stale_temporaries
 from flowdrive_planner.flow.loss import flow_matching_terms
 from flowdrive_planner.model.checkpoint import read_checkpoint, save_checkpoint
 from flowdrive_planner.model.ema import EMA
@@ -42,6 +48,7 @@ from flowdrive_planner.training.config import TrainingConfig
 from flowdrive_planner.training.dataset import TrainingBatch, TrainingDataset, collate_samples, open_dataset
 from flowdrive_planner.training.distributed import DistInfo, all_gather_objects, barrier, mean_across_ranks
 from flowdrive_planner.training.loss_log import LossLog
+from flowdrive_planner.training.non_finite import NonFiniteTrainingError, non_finite_message
 from flowdrive_planner.training.sampler import BalancedSampler
 from flowdrive_planner.training.schedule import WarmupCosineSchedule
 
@@ -74,6 +81,22 @@ def resolve_device(name: str, local_rank: int = 0) -> torch.device:
 def future_to_state(future: torch.Tensor) -> torch.Tensor:
     """``[B, T, 3]`` (x, y, heading) -> ``[B, T, 4]`` (x, y, cos, sin), raw units."""
     return torch.cat([future[..., :2], torch.cos(future[..., 2:3]), torch.sin(future[..., 2:3])], dim=-1)
+
+
+def _worker_error(error: Exception) -> Optional[Exception]:
+    """A DataLoader worker's error (``Caught ValueError in DataLoader worker process 0.`` + the worker's traceback) as
+    the same type with the worker's own one-line message; None when ``error`` is not one or cannot be rebuilt."""
+    head, _, rest = str(error).partition("\n")
+    lines = [line for line in rest.splitlines() if line.strip()]
+    if not (head.startswith("Caught ") and " in DataLoader worker " in head and lines):
+        return None
+    prefix = f"{type(error).__name__}: "
+    last = lines[-1]
+    message = last[last.index(prefix) + len(prefix) :] if prefix in last else last
+    try:
+        return type(error)(f"{message} ({head.split(' ', 2)[2].rstrip('.')})")
+    except Exception:  # an exception type that needs other arguments
+        return None
 
 
 def _stream_seed(seed: int, rank: int, stream: int) -> int:
@@ -153,8 +176,13 @@ class Trainer:
         self.log = LossLog(self.output / "losses.csv", enabled=self.info.is_main)
         self._iterator: Optional[Iterator[TrainingBatch]] = None
         self._started = time.perf_counter()
+        if self.info.is_main:
+            for folder in (self.output, self.checkpoint_dir):
+                for stale in remove_stale_temporaries(folder):
+                    LOG.warning("removed %s, left by a killed write", stale)
         if loop.resume:
             self._resume()
+        self.log.rewind(self.step)  # rows of a killed run beyond the starting step (all of them at step 0)
 
     # ----------------------------------------------------------------------------------------------------------------
     def _seed_streams(self, seed: int, salt: int = 0) -> None:
@@ -213,6 +241,11 @@ class Trainer:
                 self._iterator = None
                 self.epoch, self.batch_in_epoch = self.epoch + 1, 0
                 continue
+            except Exception as error:  # a corrupt shard read by a loader worker: its one-line message
+                plain = _worker_error(error)
+                if plain is None:
+                    raise
+                raise plain from error
             self.batch_in_epoch += 1
             return batch
 
@@ -242,6 +275,8 @@ class Trainer:
         self.model.train()
         self.optimizer.zero_grad(set_to_none=True)
         total = torch.zeros((), device=self.device)
+        batches: List[TrainingBatch] = []
+        local_losses: List[torch.Tensor] = []
         for micro in range(loop.grad_accum_steps):
             batch = self._next_batch()
             last = micro == loop.grad_accum_steps - 1
@@ -250,14 +285,29 @@ class Trainer:
                 loss = self.loss(batch)
                 (loss / loop.grad_accum_steps).backward()
             total += loss.detach()
+            batches.append(batch)
+            local_losses.append(loss.detach())
         max_norm = optim.grad_clip_norm if optim.grad_clip_norm > 0 else float("inf")
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.net.parameters(), max_norm)
+        grad_norm = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), max_norm))
+        mean_loss = float(mean_across_ranks(self.info, total / loop.grad_accum_steps))
+        if not (math.isfinite(mean_loss) and math.isfinite(grad_norm)):
+            self.optimizer.zero_grad(set_to_none=True)
+            raise NonFiniteTrainingError(
+                non_finite_message(
+                    self.step + 1,
+                    mean_loss,
+                    grad_norm,
+                    batches,
+                    [float(value) for value in local_losses],
+                    self.dataset.sample_source,
+                    self.info.rank,
+                )
+            )
         lr = self.schedule.get_last_lr()[0]
         self.optimizer.step()
         self.schedule.step()
         self.ema.update(self.net)
         self.step += 1
-        mean_loss = float(mean_across_ranks(self.info, total / loop.grad_accum_steps))
         self.last_loss = mean_loss
         samples = self.step * loop.grad_accum_steps * loop.batch_size * self.info.world_size
         return {
@@ -265,7 +315,7 @@ class Trainer:
             "epoch": self.epoch,
             "loss": mean_loss,
             "lr": lr,
-            "grad_norm": float(grad_norm),
+            "grad_norm": grad_norm,
             "samples": samples,
             "elapsed_s": time.perf_counter() - self._started,
         }
@@ -388,5 +438,4 @@ class Trainer:
             self.epoch, self.batch_in_epoch = self.epoch + 1, 0
         if self.batch_in_epoch >= self.batches_per_epoch:
             self.epoch, self.batch_in_epoch = self.epoch + 1, 0
-        self.log.rewind(self.step)
         LOG.info("resumed from %s (step %d, epoch %d, batch %d)", path, self.step, self.epoch, self.batch_in_epoch)

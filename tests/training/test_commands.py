@@ -11,6 +11,8 @@ import torch
 from flowdrive_planner.cli import main
 from flowdrive_planner.model.checkpoint import load_checkpoint
 from flowdrive_planner.training.balancing import ClusterModel
+from tests.disk_full import file_size_limit
+from tests.training.corruption import copy_dataset, flip_member_byte
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -70,3 +72,75 @@ def test_train_command_trains_and_writes_an_ema_model(exported_dataset: Path, tm
     assert status == 0
     net = load_checkpoint(tmp_path / "model.pt")
     assert net.config.hidden_dim == 32 and (tmp_path / "checkpoints" / "step_00000002.pt").is_file()
+
+
+def _train(data: Path, output: Path, *overrides: str) -> int:
+    threads = torch.get_num_threads()
+    try:
+        return main(
+            [
+                "train",
+                "--config",
+                "config/training/small_cpu.yaml",
+                f"data.path={data}",
+                f"loop.output_dir={output}",
+                "loop.max_steps=6",
+                "loop.batch_size=4",
+                "loop.progress=false",
+                "data.num_workers=0",
+                "data.num_clusters=3",
+                "model.hidden_dim=32",
+                "model.num_heads=2",
+                "loop.num_threads=1",
+                *overrides,
+            ]
+        )
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _one_error_line(capsys: pytest.CaptureFixture) -> str:
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("flowdrive train: error: "), lines
+    return lines[0]
+
+
+def test_a_corrupted_shard_stops_the_train_command_naming_the_shard(
+    exported_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    data = copy_dataset(exported_dataset, tmp_path / "data")
+    flip_member_byte(data / "shard_00001.npz", "lanes")
+    # one loader worker (the small_cpu.yaml setting): its error is reported as the worker's one line
+    status = _train(data, tmp_path / "run", "data.balance=none", "data.num_workers=1")  # 6 x 4: every sample
+    assert status == 1
+    line = _one_error_line(capsys)
+    assert "shard_00001.npz[lanes]: corrupt member" in line and "(in DataLoader worker process 0)" in line
+    assert not (tmp_path / "run" / "model.pt").exists()
+
+
+def test_a_full_disk_during_training_is_one_line_naming_the_file(
+    exported_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    with file_size_limit(64_000):  # losses.csv and clusters.npz fit, a checkpoint does not
+        status = _train(exported_dataset, tmp_path / "run", "loop.checkpoint_every=2")
+    assert status == 1
+    line = _one_error_line(capsys)
+    assert "[Errno 27] File too large: " in line and "step_00000002.pt" in line
+    assert list((tmp_path / "run" / "checkpoints").iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("loop.max_steps=abc", "TrainingConfig.loop.max_steps: expected an int, got 'abc' (str)"),
+        ("data=[1,2]", "training config override 'data=[1,2]': Cannot merge DictConfig with ListConfig"),
+        ("loop.max_steps=[1", "training config override 'loop.max_steps=[1': while parsing a flow sequence"),
+        ("loop.max_steps=${", "training config override 'loop.max_steps=${': no viable alternative"),
+    ],
+)
+def test_a_bad_override_is_one_line(
+    exported_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture, override: str, expected: str
+) -> None:
+    assert _train(exported_dataset, tmp_path / "run", override) == 1
+    assert expected in _one_error_line(capsys)
+    assert not (tmp_path / "run").exists()

@@ -14,6 +14,7 @@ from flowdrive_planner.features.layout import FlowDriveFeatures
 from flowdrive_planner.training.dataset import OfficialNpzDataset, ShardedDataset, collate_samples, open_dataset
 from flowdrive_planner.training.npz import open_npz
 from flowdrive_planner.world.synthetic.export import load_shard, sample_features
+from tests.training.corruption import copy_dataset, flip_member_byte
 from tests.training.helpers import write_official_npz
 
 
@@ -90,3 +91,43 @@ def test_bad_paths_raise_clear_errors(tmp_path: Path) -> None:
     (tmp_path / "index.json").write_text(json.dumps({"format": "other"}))
     with pytest.raises(ValueError, match="expected format 'flowdrive-synthetic-v1'"):
         open_dataset(tmp_path / "index.json")
+
+
+def test_a_corrupted_shard_is_refused_naming_it_before_its_samples_are_used(
+    exported_dataset: Path, tmp_path: Path
+) -> None:
+    folder = copy_dataset(exported_dataset, tmp_path / "data")
+    flip_member_byte(folder / "shard_00001.npz", "lanes")
+    dataset = ShardedDataset(folder)
+    first_of_shard_1 = dataset.offsets[1]
+    assert dataset.sample_source(first_of_shard_1 + 2) == "shard_00001.npz[2]"
+    dataset[0]  # shard 0 is intact
+    with pytest.raises(ValueError, match=r"shard_00001\.npz\[lanes\]: corrupt member.*Bad CRC-32"):
+        dataset[first_of_shard_1]
+    assert np.isfinite(dataset.futures()).all()  # the futures member is intact and checked on its own
+    flip_member_byte(folder / "shard_00000.npz", "ego_agent_future", offset=200)
+    with pytest.raises(ValueError, match=r"shard_00000\.npz\[ego_agent_future\]: corrupt member"):
+        dataset.futures()
+
+
+def test_open_npz_verify_checks_only_the_named_members(tmp_path: Path) -> None:
+    path = tmp_path / "stored.npz"
+    np.savez(path, a=np.arange(1000, dtype=np.float64), b=np.ones(1000))
+    flip_member_byte(path, "a")
+    assert open_npz(path)["a"].shape == (1000,)  # a memory map does not check
+    open_npz(path, verify=("b",))
+    for verify in (True, ("a",)):
+        with pytest.raises(ValueError, match=r"stored\.npz\[a\]: corrupt member"):
+            open_npz(path, verify=verify)
+    with pytest.raises(ValueError, match=r"stored\.npz\[a\]: corrupt member"):
+        open_npz(path, mmap=False)  # a normal read always checks
+
+
+def test_a_corrupted_official_file_is_a_value_error_naming_it(tmp_path: Path) -> None:
+    write_official_npz(tmp_path / "npz", 2)
+    flip_member_byte(tmp_path / "npz" / "scene_1.npz", "lanes")
+    dataset = open_dataset(tmp_path / "npz")
+    dataset[0]
+    assert dataset.sample_source(1) == str(tmp_path / "npz" / "scene_1.npz")
+    with pytest.raises(ValueError, match=r"scene_1\.npz: corrupt file \(Bad CRC-32"):
+        dataset[1]

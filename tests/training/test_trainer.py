@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Iterator, List
+from typing import BinaryIO, Iterator, List
 
 import pytest
 import torch
@@ -19,8 +21,10 @@ from flowdrive_planner.model.checkpoint import load_checkpoint
 from flowdrive_planner.training.checkpoints import list_checkpoints
 from flowdrive_planner.training.config import DataConfig, LoopConfig, OptimConfig, TrainingConfig
 from flowdrive_planner.training.loss_log import read_loss_log
+from flowdrive_planner.training.non_finite import NonFiniteTrainingError
 from flowdrive_planner.training.trainer import Trainer
 from tests.conftest import REPO_ROOT
+from tests.training.corruption import copy_dataset, poison_shard
 from tests.training.helpers import TINY
 
 
@@ -108,3 +112,56 @@ def test_sigkill_mid_run_then_resume(exported_dataset: Path, tmp_path: Path) -> 
     expected, got = losses(tmp_path / "baseline"), losses(tmp_path / "killed")
     assert len(got) == len(expected) == start + 4
     assert max(abs(a - b) for a, b in zip(expected, got)) <= 1e-6
+
+
+def test_a_non_finite_loss_stops_training_naming_the_step_and_the_samples(
+    exported_dataset: Path, tmp_path: Path
+) -> None:
+    data = copy_dataset(exported_dataset, tmp_path / "data")
+    poison_shard(data / "shard_00001.npz")  # a valid archive whose lanes are NaN
+    trainer = Trainer(small_config(data, tmp_path / "run"))
+    with pytest.raises(NonFiniteTrainingError) as error:
+        trainer.fit()
+    message = str(error.value)
+    match = re.match(r"training stopped at step (\d+): loss nan, gradient norm nan", message)
+    assert match is not None, message
+    step = int(match.group(1))
+    assert "samples with non-finite features or future: shard_00001.npz[" in message
+    assert "shard_00000.npz" not in message  # only the poisoned samples are named
+    assert trainer.step == step - 1 and len(losses(tmp_path / "run")) == step - 1
+    assert not (tmp_path / "run" / "model.pt").exists()
+    assert all(s < step for s, _ in list_checkpoints(tmp_path / "run" / "checkpoints"))
+    assert all(bool(p.isfinite().all()) for p in trainer.net.parameters())  # the bad step changed nothing
+
+
+def test_a_start_without_checkpoint_drops_the_rows_and_temporaries_of_a_killed_run(
+    exported_dataset: Path, tmp_path: Path
+) -> None:
+    # Killed while writing the first checkpoint: three rows logged, only a temporary checkpoint file on disk.
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    orphan = run / "checkpoints" / ".step_00000003.pt.0123abcd.tmp"
+    orphan.write_bytes(b"torn")
+    Trainer(small_config(exported_dataset, run)).fit(until_step=3)
+    (run / "checkpoints" / "step_00000003.pt").unlink()
+    orphan.write_bytes(b"torn")
+    assert len(losses(run)) == 3
+    trainer = Trainer(small_config(exported_dataset, run))
+    assert trainer.step == 0 and losses(run) == [] and not orphan.exists()
+    trainer.fit(until_step=2)
+    assert len(losses(run)) == 2  # steps 1, 2 once each (losses() checks the numbering)
+
+
+def test_a_full_disk_during_a_checkpoint_is_an_oserror_naming_it_with_no_temporary_left(
+    exported_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_space(payload: object, stream: BinaryIO) -> None:
+        stream.write(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", no_space)
+    trainer = Trainer(small_config(exported_dataset, tmp_path / "run"))
+    with pytest.raises(OSError, match="No space left on device") as error:
+        trainer.fit()
+    assert error.value.filename == str(tmp_path / "run" / "checkpoints" / "step_00000003.pt")
+    assert list((tmp_path / "run" / "checkpoints").iterdir()) == []
