@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, List, Tuple
 
 from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
+from flowdrive_planner.cli.numeric_options import check_positive_options
 
 __all__ = ["register"]
 
@@ -32,6 +33,7 @@ def _run(args: argparse.Namespace) -> int:
     from flowdrive_planner.training.config import load_training_config
 
     check_backend_arguments(args)
+    check_positive_options(args, "--per-type")
     overrides: List[str] = list(args.overrides)
     if args.data is not None:
         overrides.append(f"data.path={args.data}")

@@ -7,6 +7,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from flowdrive_planner.cli.numeric_options import check_positive_options
+
 __all__ = ["register"]
 
 
@@ -23,6 +25,7 @@ def _cluster(args: argparse.Namespace) -> int:
     from flowdrive_planner.training.cluster_plots import plot_cluster_centers, plot_strategy_counts
     from flowdrive_planner.training.dataset import open_dataset
 
+    check_positive_options(args, "--num-clusters", "--samples-per-cluster")
     dataset = open_dataset(args.data)
     futures = dataset.futures()
     descriptors = future_descriptors(futures)

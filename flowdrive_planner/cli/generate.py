@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
+from flowdrive_planner.cli.numeric_options import check_positive_options
 
 __all__ = ["register"]
 
@@ -20,7 +21,12 @@ def register(subparsers: Any) -> None:
         description="Draw scenarios from the long-tailed type distribution, sample planning instants, build the "
         "FlowDrive features and the expert's 4 s future, and write sharded float32 .npz files with a JSON index.",
     )
-    parser.add_argument("--output", type=Path, required=True, help="output folder")
+    parser.add_argument("--output", type=Path, required=True, help="output folder (empty or new, see --overwrite)")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a folder that is not empty: its old index.json and shard_*.npz are deleted first",
+    )
     parser.add_argument("--num-scenarios", type=int, default=1000, help="scenarios to generate (default 1000)")
     parser.add_argument("--first-seed", type=int, default=0, help="seed of the first scenario (default 0)")
     parser.add_argument("--scenarios-per-shard", type=int, default=16, help="scenarios per shard (default 16)")
@@ -37,6 +43,7 @@ def _generate(args: argparse.Namespace) -> int:
     from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset, read_index
 
     check_backend_arguments(args)
+    check_positive_options(args, "--num-scenarios", "--scenarios-per-shard")
     offset = int(OmegaConf.load(suite_path("synthetic-val")).seed_offset)
     if args.first_seed < 0 or args.first_seed + args.num_scenarios > offset:
         raise ValueError(
@@ -53,7 +60,7 @@ def _generate(args: argparse.Namespace) -> int:
         ray_address=args.ray_address,
     )
     tic = time.perf_counter()
-    index = read_index(export_dataset(args.output, config, progress=not args.no_progress))
+    index = read_index(export_dataset(args.output, config, progress=not args.no_progress, overwrite=args.overwrite))
     elapsed = time.perf_counter() - tic
     samples = int(index["num_samples"])  # type: ignore[call-overload]
     print(

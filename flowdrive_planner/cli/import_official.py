@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 from typing import Any
 
 __all__ = ["register"]
@@ -12,6 +14,9 @@ def _import_official(args: argparse.Namespace) -> int:
     from flowdrive_planner.model.checkpoint import import_official_checkpoint, save_checkpoint
     from flowdrive_planner.model.config import ModelConfig
 
+    source, target = Path(args.input), Path(args.output)
+    if source.exists() and target.exists() and os.path.samefile(source, target):
+        raise ValueError(f"OUT.pt {target} is the input file {source}; write the converted checkpoint elsewhere")
     config = ModelConfig(first_token_always_valid=args.first_token_always_valid)
     net = import_official_checkpoint(args.input, config=config)
     path = save_checkpoint(args.output, net, extra={"imported_from": str(args.input)})

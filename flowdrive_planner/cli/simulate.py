@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, Dict
 
 from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
+from flowdrive_planner.cli.numeric_options import check_positive_options
 from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 
@@ -29,7 +30,7 @@ def register(subparsers: Any) -> None:
         help="expert | idm | constant_velocity | flowdrive | flowdrive_star | pdm_closed | module:factory",
     )
     parser.add_argument("--suite", default="synthetic-val", help="suite name (config/suite/*.yaml)")
-    parser.add_argument("--per-type", type=int, default=None, help="only the first N scenarios of each type")
+    parser.add_argument("--per-type", type=int, default=None, help="only the first N >= 1 scenarios of each type")
     parser.add_argument("--types", default=None, help="only these comma-separated scenario types")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--reactive", dest="reactive", action="store_true", default=None, help="IDM agents (CLS-R)")
@@ -63,8 +64,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from flowdrive_planner.world.simulation.timing import timing_table
 
     check_backend_arguments(args)  # --workers >= 1, Ray present for --backend ray
-    if args.threads < 1:
-        raise SystemExit(f"flowdrive simulate: --threads expected an integer >= 1, got {args.threads}")
+    check_positive_options(args, "--per-type", "--threads")
     only = None if args.types is None else [name.strip() for name in args.types.split(",") if name.strip()]
     cases, reactive = load_suite(args.suite, args.per_type, only)
     if args.reactive is not None:

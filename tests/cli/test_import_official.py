@@ -38,3 +38,13 @@ def test_import_official_errors_exit_nonzero(tmp_path: Path, capsys: pytest.Capt
 
 def test_parser_lists_subcommands() -> None:
     assert "import-official" in build_parser().format_help()
+
+
+def test_import_official_refuses_to_write_onto_its_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    source = export_official_checkpoint(tmp_path / "official.pth", make_net(6))
+    before = source.read_bytes()
+    (tmp_path / "link.pt").symlink_to(source)
+    for target in (source, tmp_path / "." / "official.pth", tmp_path / "link.pt"):
+        assert main(["import-official", str(source), str(target)]) == 1
+        assert "is the input file" in capsys.readouterr().err
+    assert source.read_bytes() == before

@@ -80,3 +80,28 @@ def test_generate_refuses_suite_seeds(tmp_path: Path) -> None:
     args = _parse(["generate", "--output", str(tmp_path), "--first-seed", "999999999", "--num-scenarios", "5"])
     with pytest.raises(ValueError, match="training seeds"):
         args.func(args)
+
+
+def test_generate_refuses_a_dataset_folder_unless_overwrite(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    command = ["generate", "--output", str(tmp_path), "--num-scenarios", "1", "--stride", "5", "--no-progress"]
+    (tmp_path / "shard_00003.npz").write_bytes(b"stale shard of an older, larger export")
+    args = _parse(command)
+    with pytest.raises(FileExistsError, match=r"is not empty \(shard_00003.npz\).*--overwrite"):
+        args.func(args)
+    args = _parse([*command, "--overwrite"])
+    assert args.func(args) == 0 and "wrote 3 samples" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["index.json", "shard_00000.npz"]
+
+
+@pytest.mark.parametrize("value", ["0", "-1"])
+def test_count_options_below_one_are_refused(tmp_path: Path, value: str) -> None:
+    for command, option in (
+        (["simulate"], "--per-type"),
+        (["simulate"], "--threads"),
+        (["generate", "--output", str(tmp_path)], "--num-scenarios"),
+        (["generate", "--output", str(tmp_path)], "--scenarios-per-shard"),
+    ):
+        args = _parse([*command, option, value])
+        with pytest.raises(SystemExit, match=f"flowdrive {command[0]}: {option} expected an integer >= 1, got {value}"):
+            args.func(args)
+    assert not list(tmp_path.iterdir())

@@ -159,3 +159,9 @@ def test_cli_rejects_training_without_data(tmp_path: Path, capsys: pytest.Captur
     assert "no training data" in capsys.readouterr().err
     assert main(["ablation", "--root", str(tmp_path), "--stage", "report", "--agents", "x"]) == 1
     assert "--agents" in capsys.readouterr().err
+
+
+def test_cli_refuses_per_type_below_one(tmp_path: Path) -> None:
+    for value in ("0", "-1"):
+        with pytest.raises(SystemExit, match=f"flowdrive ablation: --per-type expected an integer >= 1, got {value}"):
+            main(["ablation", "--root", str(tmp_path), "--stage", "report", "--per-type", value])

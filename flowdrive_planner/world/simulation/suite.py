@@ -22,6 +22,7 @@ from tqdm import tqdm
 from flowdrive_planner.atomic_files import atomic_write
 from flowdrive_planner.config_files import config_file
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
+from flowdrive_planner.validation import check_int
 from flowdrive_planner.world.parallel import map_tasks
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
@@ -63,7 +64,9 @@ def load_suite(
     only_types: Optional[Sequence[str]] = None,
 ) -> Tuple[List[SuiteCase], bool]:
     """The cases of suite ``name`` and its reactive flag; optionally only the first ``per_type`` cases of each
-    type and only the types in ``only_types`` (seeds unchanged)."""
+    type (``per_type >= 1``) and only the types in ``only_types`` (seeds unchanged)."""
+    if per_type is not None:
+        check_int("load_suite.per_type", per_type, minimum=1)
     config = OmegaConf.load(suite_path(name))
     types = list(config.types)
     unknown = [t for t in types if t not in SCENARIO_TYPES]

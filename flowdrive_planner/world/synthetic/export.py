@@ -4,23 +4,25 @@ expert's 4 s future + the scenario type, in sharded float32 ``.npz`` files with 
 Shard ``k`` holds the scenarios with seeds ``first_seed + k * scenarios_per_shard ...`` and is computed on its own
 (on a worker of a local process pool or of Ray, :mod:`flowdrive_planner.world.parallel`), so the files depend on
 neither the backend nor the number of workers. Archives are written with fixed zip timestamps, hence the
-same settings give byte-identical files.
+same settings give byte-identical files. Every file is written atomically (no temporary file is left behind by an
+error; those of a killed run are removed by the next export into the folder). An output folder that is not empty
+is refused unless ``overwrite``, which deletes its old ``index.json`` and shards first.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import os
 import zipfile
 from contextlib import closing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import BinaryIO, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 from tqdm import tqdm
 
+from flowdrive_planner.atomic_files import atomic_write, remove_stale_temporaries
 from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.features.build import build_features
 from flowdrive_planner.features.config import FeatureConfig
@@ -47,6 +49,7 @@ LOGGER = logging.getLogger(__name__)
 FORMAT = "flowdrive-synthetic-v1"
 FUTURE_STEPS = 40  # expert future poses (4 s at 0.1 s)
 INDEX_NAME = "index.json"
+SHARD_PATTERN = "shard_*.npz"
 
 
 @dataclass(frozen=True)
@@ -118,14 +121,37 @@ def scenario_samples(scenario: Scenario, config: ExportConfig) -> Dict[str, List
 
 def write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
     """An uncompressed ``.npz`` with fixed zip timestamps (byte-identical for equal arrays); atomic."""
-    temporary = path.with_suffix(path.suffix + ".tmp")
-    with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
-        for name in sorted(arrays):
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.external_attr = 0o644 << 16
-            with archive.open(info, "w", force_zip64=True) as handle:
-                np.lib.format.write_array(handle, np.ascontiguousarray(arrays[name]), allow_pickle=False)
-    os.replace(temporary, path)
+
+    def write(stream: BinaryIO) -> None:
+        with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
+            for name in sorted(arrays):
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.external_attr = 0o644 << 16
+                with archive.open(info, "w", force_zip64=True) as handle:
+                    np.lib.format.write_array(handle, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+
+    atomic_write(path, write)
+
+
+def _prepare_output(output: Path, overwrite: bool) -> None:
+    """Create ``output``; refuse it when it is not empty, unless ``overwrite`` (old index first, then the shards)."""
+    output.mkdir(parents=True, exist_ok=True)
+    for stale in remove_stale_temporaries(output):
+        LOGGER.warning("removed %s, left by a killed export", stale)
+    existing = sorted(path.name for path in output.iterdir())
+    if not existing:
+        return
+    if not overwrite:
+        shown = ", ".join(existing[:5]) + (f", ... ({len(existing)} entries)" if len(existing) > 5 else "")
+        raise FileExistsError(
+            f"export_dataset: {output} is not empty ({shown}); choose an empty or new folder, or overwrite "
+            "(flowdrive generate --overwrite) to delete its index.json and shards first"
+        )
+    (output / INDEX_NAME).unlink(missing_ok=True)  # first: a half-replaced dataset never has an index
+    old = sorted(output.glob(SHARD_PATTERN))
+    for path in old:
+        path.unlink()
+    LOGGER.info("overwrite: removed the index and %d shards of %s", len(old), output)
 
 
 def _shard(task: Tuple[int, int, ExportConfig]) -> Tuple[Dict[str, np.ndarray], int]:
@@ -138,10 +164,15 @@ def _shard(task: Tuple[int, int, ExportConfig]) -> Tuple[Dict[str, np.ndarray], 
     return {key: np.stack(values) for key, values in columns.items()}, count
 
 
-def export_dataset(output: Path, config: ExportConfig, progress: bool = True) -> Path:
-    """Generate ``config.num_scenarios`` scenarios into ``output`` (shards + ``index.json``); returns the index."""
+def export_dataset(output: Path, config: ExportConfig, progress: bool = True, overwrite: bool = False) -> Path:
+    """Generate ``config.num_scenarios`` scenarios into ``output`` (shards + ``index.json``); returns the index.
+
+    Raises:
+        FileExistsError: ``output`` is not empty and ``overwrite`` is False (with ``overwrite`` the old
+            ``index.json`` and ``shard_*.npz`` are deleted first; other files are kept).
+    """
     output = Path(output)
-    output.mkdir(parents=True, exist_ok=True)
+    _prepare_output(output, overwrite)
     tasks = []
     for first in range(0, config.num_scenarios, config.scenarios_per_shard):
         count = min(config.scenarios_per_shard, config.num_scenarios - first)
@@ -183,9 +214,12 @@ def export_dataset(output: Path, config: ExportConfig, progress: bool = True) ->
         "shards": shards,
     }
     path = output / INDEX_NAME
-    temporary = path.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
-    os.replace(temporary, path)
+    text = (json.dumps(index, indent=2, sort_keys=True) + "\n").encode()
+
+    def write(stream: BinaryIO) -> None:
+        stream.write(text)
+
+    atomic_write(path, write)
     LOGGER.info("wrote %d samples of %d scenarios to %s", index["num_samples"], config.num_scenarios, output)
     return path
 

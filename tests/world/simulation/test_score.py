@@ -159,3 +159,9 @@ def test_scores_are_deterministic_and_suite_is_ordered() -> None:
     assert [replace(s) for s in first] == [replace(s) for s in second]
     with pytest.raises(ValueError, match="suite"):
         load_suite("nope")
+
+
+@pytest.mark.parametrize("per_type", [0, -1])
+def test_load_suite_refuses_fewer_than_one_scenario_per_type(per_type: int) -> None:
+    with pytest.raises(ValueError, match=f"load_suite.per_type: expected a positive int, got {per_type}"):
+        load_suite("synthetic-val", per_type=per_type)

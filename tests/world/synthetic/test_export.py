@@ -52,3 +52,20 @@ def test_bad_export_config_raises() -> None:
         ExportConfig(num_scenarios=1, last_instant_s=12.0)
     with pytest.raises(ValueError, match=r"ExportConfig\.backend"):
         ExportConfig(num_scenarios=1, backend="dask")  # type: ignore[arg-type]
+
+
+def test_export_refuses_a_folder_that_is_not_empty_unless_overwrite(tmp_path: Path) -> None:
+    two = ExportConfig(num_scenarios=2, scenarios_per_shard=1, instant_stride_s=5.0)
+    export_dataset(tmp_path, two, progress=False)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    one = ExportConfig(num_scenarios=1, first_seed=7, instant_stride_s=5.0)
+    with pytest.raises(FileExistsError, match=r"is not empty \(index.json, shard_00000.npz, shard_00001.npz\)"):
+        export_dataset(tmp_path, one, progress=False)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # untouched
+    (tmp_path / "notes.txt").write_text("mine")
+    (tmp_path / ".shard_00000.npz.0123abcd.tmp").write_bytes(b"left by a killed export")
+    export_dataset(tmp_path, one, progress=False, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["index.json", "notes.txt", "shard_00000.npz"]
+    index = read_index(tmp_path)
+    assert index["num_scenarios"] == 1 and index["first_seed"] == 7 and len(index["shards"]) == 1  # type: ignore[arg-type]
+    assert load_shard(tmp_path / "shard_00000.npz")["token"].tolist() == [generate_scenario(7).token] * 3
