@@ -25,13 +25,13 @@ def register(subparsers: Any) -> None:
 
 
 def _merge(args: argparse.Namespace) -> int:
+    from flowdrive_planner.atomic_files import atomic_write_bytes
     from flowdrive_planner.world.simulation.merge import merge_results
     from flowdrive_planner.world.simulation.suite import format_type_rows
 
     parts = [json.loads(Path(path).read_text()) for path in args.parts]
     merged = merge_results(parts, [str(path) for path in args.parts])
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
+    atomic_write_bytes(args.output, (json.dumps(merged, indent=2, sort_keys=True) + "\n").encode())
     meta = merged["meta"]
     print(f"{meta.get('planner', '?')}: {meta['scenarios']} scenarios from {len(args.parts)} parts -> {args.output}")
     print(format_type_rows(merged["types"]))

@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Dict, Literal, Optional
 
+from flowdrive_planner.atomic_files import atomic_write_bytes
 from flowdrive_planner.model.checkpoint import read_checkpoint
 from flowdrive_planner.training.config import TrainingConfig
 from flowdrive_planner.training.dagger.rollout import RolloutConfig, rollout_round
@@ -156,10 +157,7 @@ def check_record(plan: DaggerPlan) -> None:
     path = Path(plan.root) / RECORD_NAME
     current = plan.record()
     if not path.is_file():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_suffix(".json.tmp")
-        temporary.write_text(json.dumps(current, indent=2, sort_keys=True) + "\n")
-        temporary.replace(path)
+        atomic_write_bytes(path, (json.dumps(current, indent=2, sort_keys=True) + "\n").encode())
         return
     stored = json.loads(path.read_text())
     differ = [key for key in _RECORDED if stored.get(key) != current[key]]

@@ -19,8 +19,10 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
+from flowdrive_planner.atomic_files import atomic_write_bytes
 from flowdrive_planner.config_files import config_file, config_roots
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
+from flowdrive_planner.validation import check_int
 from flowdrive_planner.world.parallel import map_tasks
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
@@ -78,7 +80,9 @@ def load_suite(
     only_types: Optional[Sequence[str]] = None,
 ) -> Tuple[List[SuiteCase], bool]:
     """The cases of suite ``name`` and its reactive flag; optionally only the first ``per_type`` cases of each
-    type and only the types in ``only_types`` (seeds unchanged)."""
+    type (``per_type >= 1``) and only the types in ``only_types`` (seeds unchanged)."""
+    if per_type is not None:
+        check_int("load_suite.per_type", per_type, minimum=1)
     config = OmegaConf.load(suite_path(name))
     types = list(config.types)
     unknown = [t for t in types if t not in SCENARIO_TYPES]
@@ -165,6 +169,6 @@ def results_payload(scores: Sequence[ScenarioScore], meta: Dict[str, object]) ->
 
 
 def write_results(path: Path, scores: Sequence[ScenarioScore], meta: Dict[str, object]) -> None:
-    """JSON (:func:`results_payload`) with the settings, the per-type table and every scenario's fields."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(results_payload(scores, meta), indent=2, sort_keys=True) + "\n")
+    """JSON (:func:`results_payload`) with the settings, the per-type table and every scenario's fields; written
+    atomically (no torn file after a full disk or a kill)."""
+    atomic_write_bytes(path, (json.dumps(results_payload(scores, meta), indent=2, sort_keys=True) + "\n").encode())
