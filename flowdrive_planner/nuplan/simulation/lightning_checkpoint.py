@@ -33,10 +33,11 @@ import torch
 from omegaconf import Container, OmegaConf
 
 from flowdrive_planner.features.normalize import NormalizationStats
-from flowdrive_planner.model.checkpoint import CheckpointError, check_state_dict, save_checkpoint
+from flowdrive_planner.model.checkpoint import CheckpointError, check_finite_weights, check_state_dict, save_checkpoint
 from flowdrive_planner.model.config import ModelConfig
 from flowdrive_planner.model.ema import EMA
 from flowdrive_planner.model.net import FlowDriveNet
+from flowdrive_planner.model.shapes import shape_only_network
 
 __all__ = [
     "EXTRA_STATE_FORMAT",
@@ -159,20 +160,28 @@ def _extra_state_key(state_dict: Mapping[str, Any], where: str) -> str:
     return keys[0]
 
 
-def network_from_lightning_state(state_dict: Mapping[str, Any], where: str, use_ema: bool = True) -> FlowDriveNet:
+def network_from_lightning_state(
+    state_dict: Mapping[str, Any], where: str, use_ema: bool = True, allow_non_finite: bool = False
+) -> FlowDriveNet:
     """The :class:`FlowDriveNet` of a Lightning ``state_dict`` (eval mode), with the EMA weights when stored and
-    ``use_ema``.
+    ``use_ema``. The stored shapes are checked against the config before the network is built; NaN or inf weights
+    are refused unless ``allow_non_finite``.
 
     Raises:
-        CheckpointError: no (or several) FlowDrive extra states, or network keys that do not match the stored config
-            (missing / unexpected keys and shapes are named).
+        CheckpointError: no (or several) FlowDrive extra states, network keys that do not match the stored config
+            (missing / unexpected keys and shapes are named), or non-finite weights.
     """
     key = _extra_state_key(state_dict, where)
     config, stats, ema_state = parse_model_extra_state(state_dict[key], f"{where} [{key}]")
     prefix = key[: -len(_EXTRA_STATE_SUFFIX)] + NET_PREFIX
     weights = {name[len(prefix) :]: value for name, value in state_dict.items() if name.startswith(prefix)}
+    # shapes first, against a network without memory (a config claiming a huge width must not allocate it)
+    check_state_dict(weights, shape_only_network(config, stats), f"{where} (prefix {prefix!r})")
+    if not allow_non_finite:
+        check_finite_weights(weights, where)
+        if use_ema and ema_state is not None:
+            check_finite_weights(ema_state, where, "EMA weights")
     net = FlowDriveNet(config, stats)
-    check_state_dict(weights, net, f"{where} (prefix {prefix!r})")
     net.load_state_dict(weights, strict=True)
     if use_ema and ema_state is not None:
         ema = EMA(net)

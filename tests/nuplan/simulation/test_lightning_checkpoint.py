@@ -50,3 +50,44 @@ def test_a_trusted_checkpoint_naming_the_modules_before_the_split_converts(
     net = load_checkpoint(converted)
     for name, value in model.net.state_dict().items():
         torch.testing.assert_close(net.state_dict()[name], value, rtol=0, atol=0)
+
+
+def _plain_checkpoint(model: FlowDriveModel, path: Path) -> Path:
+    torch.save({"state_dict": {f"model.{key}": value for key, value in model.state_dict().items()}}, path)
+    return path
+
+
+def test_non_finite_weights_are_refused_unless_allowed(tmp_path: Path) -> None:
+    from flowdrive_planner.nuplan.simulation.lightning_checkpoint import (
+        network_from_lightning_state,
+        read_lightning_checkpoint,
+    )
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        model = FlowDriveModel(network=SMALL)
+    with torch.no_grad():
+        next(model.net.parameters()).view(-1)[0] = float("nan")
+    path = _plain_checkpoint(model, tmp_path / "nan.ckpt")
+    with pytest.raises(CheckpointError, match="non-finite"):
+        read_lightning_checkpoint(path)
+    state = torch.load(path, weights_only=True)["state_dict"]
+    net = network_from_lightning_state(state, "test", allow_non_finite=True)
+    assert not torch.isfinite(next(net.parameters())).all()
+
+
+def test_a_huge_config_is_refused_before_the_network_is_built(tmp_path: Path) -> None:
+    from flowdrive_planner.nuplan.simulation.lightning_checkpoint import read_lightning_checkpoint
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        model = FlowDriveModel(network=SMALL)
+    state = {f"model.{key}": value for key, value in model.state_dict().items()}
+    key = next(name for name in state if name.endswith("_extra_state"))
+    extra = dict(state[key])
+    extra["config"] = {**extra["config"], "hidden_dim": 65536, "num_heads": 2}
+    state[key] = extra
+    path = tmp_path / "huge.ckpt"
+    torch.save({"state_dict": state}, path)
+    with pytest.raises(CheckpointError, match="expected"):
+        read_lightning_checkpoint(path)  # a real 65536-wide network would need tens of GB
