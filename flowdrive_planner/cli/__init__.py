@@ -18,6 +18,8 @@ import logging
 import sys
 from typing import Optional, Sequence, Tuple
 
+from flowdrive_planner import __version__
+
 __all__ = ["SUBCOMMANDS", "build_parser", "main"]
 
 SUBCOMMANDS: Tuple[str, ...] = (
@@ -40,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered sub-command."""
     parser = argparse.ArgumentParser(prog="flowdrive", description="FlowDrive planner tools")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(subparsers)

@@ -9,38 +9,61 @@ from pathlib import Path
 from typing import Any, Dict
 
 from flowdrive_planner.cli.backend_arguments import add_backend_arguments, check_backend_arguments
+from flowdrive_planner.cli.help_format import DefaultsHelpFormatter
 from flowdrive_planner.cli.numeric_options import check_positive_options
 from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 
-__all__ = ["register"]
+__all__ = ["QUICK_SELECTION_NOTE", "register"]
+
+
+QUICK_SELECTION_NOTE = "(quick selection: {count} scenarios; --suite {suite} for the whole suite)"
 
 
 def register(subparsers: Any) -> None:
     """Register ``flowdrive simulate``."""
+    # The names --help lists (the registry, the suites and the scenario types; no torch among these imports).
+    from flowdrive_planner.world.simulation.baselines import PLANNER_ALIASES, PLANNERS
+    from flowdrive_planner.world.simulation.suite import QUICK_TYPES, suite_names
+    from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES
+
+    aliases = ", ".join(f"{alias} = {name}" for alias, name in sorted(PLANNER_ALIASES.items()))
     parser = subparsers.add_parser(
         "simulate",
         help="closed-loop simulation of a planner on a synthetic suite, with the nuPlan closed-loop score",
         description="Run every scenario of the suite in closed loop (15 s at 0.1 s, LQR + bicycle tracking) and "
-        "print the nuPlan closed-loop score per scenario type.",
+        "print the nuPlan closed-loop score per scenario type. Scenario types: " + ", ".join(SCENARIO_TYPES) + ".",
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument(
         "--planner",
         default="expert",
-        help="expert | idm | constant_velocity | flowdrive | flowdrive_star | pdm_closed | module:factory",
+        help=" | ".join([*PLANNERS, "module:factory"]) + f" (the devkit's Hydra names too: {aliases})",
     )
-    parser.add_argument("--suite", default="synthetic-val", help="suite name (config/suite/*.yaml)")
+    parser.add_argument("--suite", default="synthetic-val", help="suite name: " + " | ".join(suite_names()))
     parser.add_argument("--per-type", type=int, default=None, help="only the first N >= 1 scenarios of each type")
-    parser.add_argument("--types", default=None, help="only these comma-separated scenario types")
+    parser.add_argument("--types", default=None, help="only these comma-separated scenario types (see above)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"a first look: only the first scenario of {len(QUICK_TYPES)} types ({', '.join(QUICK_TYPES)}); "
+        "not with --per-type or --types",
+    )
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--reactive", dest="reactive", action="store_true", default=None, help="IDM agents (CLS-R)")
+    mode.add_argument(
+        "--reactive",
+        dest="reactive",
+        action="store_true",
+        default=None,
+        help="IDM agents (CLS-R); default: the suite's",
+    )
     mode.add_argument("--non-reactive", dest="reactive", action="store_false", help="log replay (CLS-NR)")
     add_backend_arguments(parser)
     parser.add_argument(
         "--threads",
         type=int,
         default=DEFAULT_THREADS,
-        help=f"torch threads per worker process (default {DEFAULT_THREADS}; results depend on it at the 1e-8 level)",
+        help="torch threads per worker process (results depend on it at the 1e-8 level)",
     )
     add_planner_arguments(parser)
     parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
@@ -53,8 +76,10 @@ def register(subparsers: Any) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from flowdrive_planner.world.simulation.baselines import canonical_planner_name
     from flowdrive_planner.world.simulation.failure_table import failure_table
     from flowdrive_planner.world.simulation.suite import (
+        QUICK_TYPES,
         format_tables,
         load_suite,
         results_payload,
@@ -65,8 +90,14 @@ def _simulate(args: argparse.Namespace) -> int:
 
     check_backend_arguments(args)  # --workers >= 1, Ray present for --backend ray
     check_positive_options(args, "--per-type", "--threads")
+    if args.quick and (args.per_type is not None or args.types is not None):
+        raise SystemExit("flowdrive simulate: --quick is its own selection; leave out --per-type and --types")
+    args.planner = canonical_planner_name(args.planner)
     only = None if args.types is None else [name.strip() for name in args.types.split(",") if name.strip()]
-    cases, reactive = load_suite(args.suite, args.per_type, only)
+    if args.quick:
+        cases, reactive = load_suite(args.suite, 1, list(QUICK_TYPES))
+    else:
+        cases, reactive = load_suite(args.suite, args.per_type, only)
     if args.reactive is not None:
         reactive = bool(args.reactive)
     tic = time.perf_counter()
@@ -84,6 +115,8 @@ def _simulate(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - tic
     mode = "reactive" if reactive else "non-reactive"
     print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}, {elapsed:.1f} s)")
+    if args.quick:
+        print(QUICK_SELECTION_NOTE.format(count=len(cases), suite=args.suite))
     print(format_tables(scores, per_scenario=args.per_scenario))
     meta: Dict[str, object] = {
         "planner": args.planner,

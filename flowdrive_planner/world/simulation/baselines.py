@@ -11,8 +11,10 @@
 - ``pdm_closed``: :class:`~.pdm_closed.PdmClosedSimPlanner`, tuplan_garage's rule-based PDM-Closed from the scene
   alone (no road network, expert or intent).
 
-Other planners are named ``"package.module:factory"``; the factory is called with the scenario and the options
-mapping and must return an :class:`~flowdrive_planner.world.simulation.interface.SimPlanner`.
+The devkit's Hydra names are accepted too (:data:`PLANNER_ALIASES`: ``flow_drive`` -> ``flowdrive``,
+``flow_drive_star`` -> ``flowdrive_star``). Other planners are named ``"package.module:factory"``; the factory is
+called with the scenario and the options mapping and must return an
+:class:`~flowdrive_planner.world.simulation.interface.SimPlanner`.
 """
 
 from __future__ import annotations
@@ -38,9 +40,11 @@ from flowdrive_planner.world.synthetic.scenario import Scenario
 
 __all__ = [
     "PLANNERS",
+    "PLANNER_ALIASES",
     "ConstantVelocitySimPlanner",
     "ExpertSimPlanner",
     "IDMSimPlanner",
+    "canonical_planner_name",
     "make_planner",
     "route_lane_sequence",
     "scene_obstacles",
@@ -235,10 +239,21 @@ PLANNERS: Dict[str, Callable[[Scenario, Mapping[str, str]], SimPlanner]] = {
 }
 
 
+# The planners' names in the devkit's Hydra configs (``planner=flow_drive_star``) -> their names here.
+PLANNER_ALIASES: Dict[str, str] = {"flow_drive": "flowdrive", "flow_drive_star": "flowdrive_star"}
+
+
+def canonical_planner_name(name: str) -> str:
+    """``name`` with a Hydra alias (:data:`PLANNER_ALIASES`) replaced by the registered name; any other name as
+    given."""
+    return PLANNER_ALIASES.get(name, name)
+
+
 def make_planner(name: str, scenario: Scenario, options: Optional[Mapping[str, str]] = None) -> SimPlanner:
-    """A planner for ``scenario``: a registered name or ``"package.module:factory"`` (called with the scenario
-    and the options mapping)."""
+    """A planner for ``scenario``: a registered name (or its Hydra alias, :data:`PLANNER_ALIASES`) or
+    ``"package.module:factory"`` (called with the scenario and the options mapping)."""
     options = dict(options or {})
+    name = canonical_planner_name(name)
     if name in PLANNERS:
         return PLANNERS[name](scenario, options)
     if ":" in name:
@@ -248,4 +263,7 @@ def make_planner(name: str, scenario: Scenario, options: Optional[Mapping[str, s
         if not isinstance(planner, SimPlanner):
             raise ValueError(f"make_planner: {name} returned {type(planner).__name__}, expected an SimPlanner")
         return planner
-    raise ValueError(f"make_planner.name: expected one of {sorted(PLANNERS)} or 'module:factory', got {name!r}")
+    raise ValueError(
+        f"make_planner.name: expected one of {sorted(PLANNERS)} (or {sorted(PLANNER_ALIASES)}) or 'module:factory', "
+        f"got {name!r}"
+    )

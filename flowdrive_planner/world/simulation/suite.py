@@ -30,6 +30,7 @@ from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore
 from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate_scenario
 
 __all__ = [
+    "QUICK_TYPES",
     "SuiteCase",
     "format_tables",
     "format_type_rows",
@@ -45,6 +46,15 @@ __all__ = [
 
 LOGGER = logging.getLogger(__name__)
 TYPE_SEED_STRIDE = 1000
+# ``flowdrive simulate --quick``: the first scenario of each of these types (a first look in a few minutes; the
+# rarer manoeuvres of the long tail and one ordinary car-following case).
+QUICK_TYPES: Tuple[str, ...] = (
+    "following_lane_with_lead",
+    "changing_lane",
+    "starting_left_turn",
+    "waiting_for_pedestrian_to_cross",
+    "nudging_around_parked_vehicle",
+)
 
 
 @dataclass(frozen=True)
