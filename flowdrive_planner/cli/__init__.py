@@ -30,6 +30,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "compare",
     "merge",
     "render",
+    "plot",
     "train",
     "cluster",
     "ablation",
