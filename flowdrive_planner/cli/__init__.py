@@ -28,6 +28,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "compare",
     "merge",
     "render",
+    "video",
     "train",
     "cluster",
     "ablation",

@@ -1,4 +1,5 @@
-"""``flowdrive render``: a top-down PNG of a scenario of the embedded world at a given time."""
+"""``flowdrive render``: a top-down PNG of a scenario of the embedded world at a given time, from the log, from a
+fresh closed-loop run or from a recorded run (``--record``, no simulation)."""
 
 from __future__ import annotations
 
@@ -18,13 +19,17 @@ def register(subparsers: Any) -> None:
         help="top-down PNG of a synthetic scenario (lanes, lights, agents, ego, plan)",
         description="Render a scenario at a given time. Without --planner the plan drawn is the expert's logged "
         "4 s future; with --planner the scenario is simulated in closed loop up to that time and the planner's "
-        "trajectory (and candidates, if it returns any) is drawn.",
+        "trajectory (and candidates, if it returns any) is drawn. With --record DIR the frame of a run recorded by "
+        "`flowdrive simulate --record DIR` is drawn without simulating: its plan, the candidates coloured by score "
+        "and the infractions so far.",
     )
     parser.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     parser.add_argument("--type", dest="scenario_type", default=None, help="scenario type (default: drawn)")
     parser.add_argument("--time", type=float, default=0.0, help="scenario time [s] in [0, 14.9] (default 0)")
     parser.add_argument("--planner", default=None, help="simulate this planner up to --time and draw its plan")
     parser.add_argument("--reactive", action="store_true", help="IDM agents when simulating")
+    parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="draw a frame of a recorded run")
+    parser.add_argument("--token", default=None, help="with --record: the scenario (default: DIR's only record)")
     add_planner_arguments(parser)
     parser.add_argument("--radius", type=float, default=50.0, help="half width of the view [m] (default 50)")
     parser.add_argument("--output", type=Path, default=Path("scenario.png"), help="PNG path (default scenario.png)")
@@ -37,6 +42,10 @@ def _render(args: argparse.Namespace) -> int:
     from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario, scene_at
     from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
+    if args.record is not None:
+        return _render_record(args)
+    if args.token is not None:
+        raise ValueError("--token needs --record DIR")
     if not 0.0 <= args.time < 15.0:
         raise ValueError(f"--time: expected a scenario time in [0, 15) s, got {args.time}")
     scenario = generate_scenario(args.seed, args.scenario_type)
@@ -63,4 +72,18 @@ def _render(args: argparse.Namespace) -> int:
         radius=args.radius,
     )
     print(f"wrote {path}")
+    return 0
+
+
+def _render_record(args: argparse.Namespace) -> int:
+    from flowdrive_planner.world.replay import draw_record_frame, load_record, record_scenario
+
+    if args.planner is not None:
+        raise ValueError("--planner: a recorded run has its planner; give --record or --planner, not both")
+    record = load_record(args.record, args.token)
+    step = record.step_of(args.time)
+    figure = draw_record_frame(record, record_scenario(record), step, radius=args.radius)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(args.output, dpi=110, bbox_inches="tight")
+    print(f"wrote {args.output}")
     return 0

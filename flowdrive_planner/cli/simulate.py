@@ -44,6 +44,14 @@ def register(subparsers: Any) -> None:
     )
     add_planner_arguments(parser)
     parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
+    parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also record every scenario's run as DIR/<token>.npz (ego, agents, lights, plans, scored candidates) "
+        "for `flowdrive render --record` and `flowdrive video`",
+    )
     parser.add_argument("--per-scenario", action="store_true", help="also print every scenario")
     parser.add_argument(
         "--failures", action="store_true", help="also print the first-failure kinds per type (flowdrive failures)"
@@ -80,6 +88,7 @@ def _simulate(args: argparse.Namespace) -> int:
         args.threads,
         backend=args.backend,
         ray_address=args.ray_address,
+        record_dir=args.record,
     )
     elapsed = time.perf_counter() - tic
     mode = "reactive" if reactive else "non-reactive"
@@ -103,4 +112,6 @@ def _simulate(args: argparse.Namespace) -> int:
         print(failure_table(payload))
     if args.output is not None:
         write_results(args.output, scores, meta)
+    if args.record is not None:
+        print(f"\nrecorded {len(scores)} runs in {args.record} (flowdrive render / video --record {args.record})")
     return 0

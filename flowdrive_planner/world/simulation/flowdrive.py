@@ -55,10 +55,12 @@ class FlowDriveSimPlanner(SimPlanner):
         generator = step_generator(self.seed, planner_input.iteration)
         plan = self.core.plan(planner_input.scene, generator)
         self.stage_timings_ms.append(plan.timings_ms)
-        candidates = None
+        candidates, scores = None, None
         if plan.candidates is not None:
             candidates = local_to_global_poses(plan.candidates, planner_input.scene.ego.pose)
-        return SimTrajectory(planner_input.time_s + plan.times_s, plan.poses, candidates)
+            if plan.scores is not None and plan.scores.shape == (candidates.shape[0],):
+                scores = plan.scores
+        return SimTrajectory(planner_input.time_s + plan.times_s, plan.poses, candidates, scores)
 
 
 def flowdrive_planner(mode: str, options: Mapping[str, str]) -> FlowDriveSimPlanner:

@@ -64,11 +64,14 @@ class SimTrajectory:
         time_s: ``[T]`` strictly increasing times [s], ``T >= 2``.
         poses: ``[T, 3]`` global rear-axle poses (x [m], y [m], heading [rad]).
         candidates: optional ``[K, T', 3]`` global poses of alternatives (rendering only).
+        candidate_scores: optional ``[K]`` scores of ``candidates`` in [0, 1] (rendering and recording only; needs
+            ``candidates``).
     """
 
     time_s: np.ndarray
     poses: np.ndarray
     candidates: Optional[np.ndarray] = None
+    candidate_scores: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         times = check_array("SimTrajectory.time_s", self.time_s, (None,))
@@ -82,6 +85,12 @@ class SimTrajectory:
             object.__setattr__(
                 self, "candidates", check_array("SimTrajectory.candidates", self.candidates, (None, None, 3))
             )
+        if self.candidate_scores is not None:
+            if self.candidates is None:
+                raise ValueError("SimTrajectory.candidate_scores: expected candidates with the scores, got none")
+            shape = (self.candidates.shape[0],)
+            scores = check_array("SimTrajectory.candidate_scores", self.candidate_scores, shape)
+            object.__setattr__(self, "candidate_scores", scores)
 
     def interpolate(self, times_s: np.ndarray) -> np.ndarray:
         """Poses ``[n, 3]`` at ``times_s`` (linear in x, y and unwrapped heading; held beyond the last time)."""

@@ -31,7 +31,10 @@ class PdmClosedSimPlanner(SimPlanner):
 
     def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         plan = self.core.plan(planner_input.scene)
-        return SimTrajectory(planner_input.time_s + plan.times_s, plan.poses, plan.proposals)
+        scores = plan.scores
+        if plan.proposals is None or scores is None or scores.shape != (plan.proposals.shape[0],):
+            scores = None
+        return SimTrajectory(planner_input.time_s + plan.times_s, plan.poses, plan.proposals, scores)
 
 
 def pdm_closed_planner(scenario: object, options: Mapping[str, str]) -> PdmClosedSimPlanner:

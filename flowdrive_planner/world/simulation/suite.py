@@ -14,7 +14,7 @@ import logging
 from contextlib import closing
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from omegaconf import OmegaConf
 from tqdm import tqdm
@@ -26,10 +26,12 @@ from flowdrive_planner.validation import check_int
 from flowdrive_planner.world.parallel import map_tasks
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
+from flowdrive_planner.world.simulation.record import record_from_result, record_path, write_record
 from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore, score_simulation, type_table
 from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate_scenario
 
 __all__ = [
+    "CaseTask",
     "SuiteCase",
     "format_tables",
     "format_type_rows",
@@ -100,13 +102,24 @@ def load_suite(
     return cases, bool(OmegaConf.select(config, "simulation.reactive", default=False))
 
 
-def run_case(task: Tuple[SuiteCase, str, bool, Mapping[str, str]]) -> ScenarioScore:
-    """Generate, simulate and score one case (a picklable top-level function for the workers)."""
-    case, planner_name, reactive, options = task
+CaseTask = Union[Tuple[SuiteCase, str, bool, Mapping[str, str]], Tuple[SuiteCase, str, bool, Mapping[str, str], str]]
+"""``(case, planner, reactive, options[, record directory])``: one task of :func:`run_case`."""
+
+
+def run_case(task: CaseTask) -> ScenarioScore:
+    """Generate, simulate and score one case (a picklable top-level function for the workers); with a record
+    directory (the task's fifth item) the worker also writes the run's record there
+    (:func:`~flowdrive_planner.world.simulation.record.write_record`, ``DIR/<token>.npz``)."""
+    case, planner_name, reactive, options = task[:4]
+    record_dir = task[4] if len(task) > 4 else None
     scenario = generate_scenario(case.seed, case.scenario_type)
     planner = make_planner(planner_name, scenario, options)
-    result = run_scenario(scenario, planner, SimulationConfig(reactive=reactive))
-    return score_simulation(result, scenario)
+    result = run_scenario(scenario, planner, SimulationConfig(reactive=reactive, record_plans=record_dir is not None))
+    score = score_simulation(result, scenario)
+    if record_dir is not None:
+        record = record_from_result(result, scenario, score.infractions, score.score)
+        write_record(record_path(record_dir, scenario.token), record)
+    return score
 
 
 def run_suite(
@@ -119,20 +132,25 @@ def run_suite(
     threads: Optional[int] = DEFAULT_THREADS,
     backend: str = "pool",
     ray_address: Optional[str] = None,
+    record_dir: Optional[Union[str, Path]] = None,
 ) -> List[ScenarioScore]:
     """Scores of ``planner`` (with its ``options``) on ``cases`` (in case order), with ``workers`` processes of
     ``threads`` torch threads each (None: torch's default, every core in every process).
 
     ``backend`` is ``"pool"`` (a local process pool; with ``workers == 1`` the cases run in this process, which is
     configured the same way) or ``"ray"`` (Ray tasks, on the cluster at ``ray_address`` or a local Ray;
-    :func:`~flowdrive_planner.world.parallel.map_tasks`). The per-scenario results depend on the thread count (a
+    :func:`~flowdrive_planner.world.parallel.map_tasks`). With ``record_dir`` every worker writes the record of
+    its scenarios there (``record_dir/<token>.npz``, :mod:`~flowdrive_planner.world.simulation.record`). The
+    per-scenario results depend on the thread count (a
     matmul's summation order), not on ``workers`` or ``backend``.
 
     Raises:
         ValueError: ``workers`` below 1 or an unknown ``backend``.
         ImportError: ``backend="ray"`` without Ray installed.
     """
-    tasks = [(case, planner, reactive, dict(options or {})) for case in cases]
+    tasks: List[CaseTask] = [(case, planner, reactive, dict(options or {})) for case in cases]
+    if record_dir is not None:
+        tasks = [(case, planner, reactive, dict(options or {}), str(record_dir)) for case in cases]
     with closing(map_tasks(run_case, tasks, workers, backend, threads, ray_address)) as results:
         return list(tqdm(results, total=len(tasks), unit="scenario", disable=not progress, desc=planner))
 
