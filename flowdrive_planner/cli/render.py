@@ -54,13 +54,14 @@ def _render(args: argparse.Namespace) -> int:
     if args.planner is None:
         index = scenario.start_index + step
         scene = scenario.scene_at(index)
-        plan, candidates = scenario.ego[index : index + 41, :3], None
+        plan, candidates, scores = scenario.ego[index : index + 41, :3], None, None
         title += " (log, expert future)"
     else:
         config = SimulationConfig(reactive=args.reactive, steps=step + 1, record_plans=True)
         result = run_scenario(scenario, make_planner(args.planner, scenario, planner_options(args)), config)
         scene = scene_at(result, scenario, step)
-        plan, candidates = result.plans[step].poses, result.plans[step].candidates
+        chosen = result.plans[step]
+        plan, candidates, scores = chosen.poses, chosen.candidates, chosen.candidate_scores
         title += f" ({args.planner})"
     path = render_scene(
         args.output,
@@ -68,6 +69,7 @@ def _render(args: argparse.Namespace) -> int:
         road_network=scenario.road_network,
         plan=plan,
         candidates=candidates,
+        candidate_scores=scores,
         title=title,
         radius=args.radius,
     )

@@ -149,7 +149,7 @@ def draw_scene(
         legend: draw the legend.
         scale_bar: draw a scale bar (lower left).
     """
-    figure = Figure(figsize=(8, 8))
+    figure = Figure(figsize=(8, 8), layout="constrained")  # no empty margins in fixed-size video frames
     FigureCanvasAgg(figure)
     ax = figure.add_subplot(1, 1, 1)
     ax.set_facecolor("#f4f1ea")

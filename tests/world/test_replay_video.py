@@ -87,3 +87,12 @@ def test_find_record(record: RunRecord, tmp_path: Path) -> None:
     assert find_record(tmp_path) == path == find_record(tmp_path, record.token)
     with pytest.raises(ValueError, match=f"no record .*syn_9.npz; records there: \\['{record.token}'\\]"):
         find_record(tmp_path, "syn_9")
+
+
+def test_an_mp4_where_imageio_and_its_ffmpeg_exist(record: RunRecord, tmp_path: Path) -> None:
+    imageio = pytest.importorskip("imageio.v2")
+    pytest.importorskip("imageio_ffmpeg")
+    path = tmp_path / "run.mp4"
+    assert write_animation(path, record_frame_pixels(record, frame_steps(record, 2), dpi=30), fps=5) == 3
+    with imageio.get_reader(str(path)) as reader:
+        assert reader.count_frames() == 3
