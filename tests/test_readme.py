@@ -28,7 +28,7 @@ def _flowdrive_commands() -> List[Tuple[int, List[str]]]:
     """The ``flowdrive ...`` lines of the bash blocks as argument lists: comments and ``[optional]`` parts cut."""
     commands = []
     for first_line, code in _blocks("bash"):
-        for offset, line in enumerate(code.splitlines()):
+        for offset, line in enumerate(re.sub(r"\\\n\s*", " ", code).splitlines()):  # continuation lines joined
             words = shlex.split(re.sub(r"\[[^\]]*\]", " ", line.split(" #")[0]), comments=True)
             if words and words[0] == "flowdrive":
                 commands.append((first_line + offset, words[1:]))

@@ -31,6 +31,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "merge",
     "render",
     "plot",
+    "video",
     "train",
     "cluster",
     "ablation",
