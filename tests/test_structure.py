@@ -28,7 +28,11 @@ PACKAGE_ROOTS = {
 # name -> the modules that may each define it (one protocol, one meaning)
 SHARED_PROTOCOL_NAMES = {
     "register": "flowdrive_planner.cli.",  # every sub-command module's registration function
-    "main": ("flowdrive_planner.cli", "flowdrive_planner.training.launch"),  # command entry points
+    "main": (  # command entry points
+        "flowdrive_planner.cli",
+        "flowdrive_planner.training.launch",
+        "flowdrive_planner.nuplan.train",
+    ),
 }
 DEVKIT_NAMES = {"AbstractPlanner", "PlannerInput", "PlannerInitialization", "Trajectory", "AbstractTrajectory"}
 FEATURE_BUILDER_MAY_IMPORT = (
