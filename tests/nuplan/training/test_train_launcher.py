@@ -91,9 +91,9 @@ def test_one_epoch_through_the_launcher_writes_the_cache_and_loadable_checkpoint
     (best,) = list((run / "best_model").glob("*.ckpt"))
     assert list(run.glob("events.out.tfevents.*"))
     payload = torch.load(best, map_location="cpu", weights_only=PL2)  # 2.x: SafeCheckpointCallback's plain values
-    assert payload["epoch"] == 0
+    assert payload["global_step"] == 2  # limit_train_batches
     if PL2:
-        assert payload["global_step"] == 2  # limit_train_batches
+        assert payload["epoch"] == 0  # (1.x stores the next epoch)
         assert payload["callbacks"]  # the checkpoint callbacks' states
         net = read_lightning_checkpoint(best)  # the planner's loader (weights_only=True)
         assert net.config.hidden_dim == 32  # the command-line network reached the checkpoint
