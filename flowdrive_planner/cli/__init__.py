@@ -29,6 +29,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "failures",
     "compare",
     "merge",
+    "report",
     "render",
     "plot",
     "video",
