@@ -53,7 +53,7 @@ def _report(args: argparse.Namespace) -> int:
     print(f"{run.planner} in {run.run_dir} ({len(run.scenarios)} scenarios, {run.simulations} simulations{failed})")
     print(format_type_rows(run.types))
     if args.per_scenario:
-        print("\n| token | type | score | " + " | ".join(METRIC_NAMES) + " |")
+        print("\n| token | type | score | NC | DAC | DDC | EMP | EP | TTC | SL | C |")  # METRIC_NAMES order
         print("|---" * (len(METRIC_NAMES) + 3) + "|")
         for item in run.scenarios:
             values = " | ".join(f"{item.metrics[m]:.2f}" for m in METRIC_NAMES)
