@@ -171,13 +171,13 @@ def _read_metrics(pandas: Any, folder: Path) -> Tuple[Dict[Tuple[str, str], Dict
     planners: List[str] = []
     for path in files:
         frame = pandas.read_parquet(path, columns=None)
-        missing = [c for c in ("scenario_name", "scenario_type", "planner_name", "metric_score") if c not in frame]
+        needed = ("scenario_name", "scenario_type", "planner_name", "log_name", "metric_score")
+        missing = [c for c in needed if c not in frame]
         if missing:
             raise ValueError(f"{path}: not a devkit metric file (no column {', '.join(missing)})")
-        metric = str(frame["metric_statistics_name"].iloc[0]) if len(frame) else path.stem
-        for record in frame[["scenario_name", "scenario_type", "planner_name", "log_name", "metric_score"]].itertuples(
-            index=False
-        ):
+        named = len(frame) and "metric_statistics_name" in frame  # the devkit's rule: the first row, else the file
+        metric = str(frame["metric_statistics_name"].iloc[0]) if named else path.stem
+        for record in frame[list(needed)].itertuples(index=False):
             key = (str(record.planner_name), str(record.scenario_name))
             if key[0] not in planners:
                 planners.append(key[0])

@@ -151,6 +151,11 @@ def test_bad_folders_are_refused_by_name(tmp_path: Path, capsys: pytest.CaptureF
     (run_dir / "metrics" / "ego_is_comfortable.parquet").unlink()
     with pytest.raises(ValueError, match="has no score for ego_is_comfortable"):
         read_devkit_run(run_dir)
+    import pandas
+
+    pandas.DataFrame({"scenario_name": ["x"]}).to_parquet(run_dir / "metrics" / "odd.parquet")
+    with pytest.raises(ValueError, match=r"odd\.parquet: not a devkit metric file \(no column scenario_type"):
+        read_devkit_run(run_dir)
     assert flowdrive_main(["report", str(tmp_path / "nowhere")]) == 1
     assert "no folder" in capsys.readouterr().err
 
