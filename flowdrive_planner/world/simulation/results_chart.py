@@ -60,7 +60,8 @@ def type_score_figure(series: Sequence[ChartSeries], title: str = "nuPlan closed
     axes.set_xlabel("mean score (0 .. 1)")
     axes.set_title(title)
     axes.grid(axis="x", alpha=0.3)
-    axes.legend(loc="lower right", fontsize=8)
+    # below the axes, so that no bar label is hidden
+    axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.05 - 0.4 / len(types)), ncol=1, fontsize=8)
     figure.tight_layout()
     return figure
 
