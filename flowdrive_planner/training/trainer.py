@@ -50,10 +50,12 @@ from flowdrive_planner.training.checkpoints import checkpoint_path, latest_check
 from flowdrive_planner.training.config import TrainingConfig
 from flowdrive_planner.training.dataset import TrainingBatch, TrainingDataset, collate_samples, open_dataset
 from flowdrive_planner.training.distributed import DistInfo, all_gather_objects, barrier, mean_across_ranks
+from flowdrive_planner.training.init_weights import load_initial_weights
 from flowdrive_planner.training.loss_log import LossLog
 from flowdrive_planner.training.non_finite import NonFiniteTrainingError, non_finite_message
 from flowdrive_planner.training.sampler import BalancedSampler
 from flowdrive_planner.training.schedule import WarmupCosineSchedule
+from flowdrive_planner.training.worker_errors import worker_error
 
 __all__ = ["TrainResult", "Trainer", "future_to_state", "resolve_device"]
 
@@ -84,38 +86,6 @@ def resolve_device(name: str, local_rank: int = 0) -> torch.device:
 def future_to_state(future: torch.Tensor) -> torch.Tensor:
     """``[B, T, 3]`` (x, y, heading) -> ``[B, T, 4]`` (x, y, cos, sin), raw units."""
     return torch.cat([future[..., :2], torch.cos(future[..., 2:3]), torch.sin(future[..., 2:3])], dim=-1)
-
-
-def _load_initial_weights(net: FlowDriveNet, path: Path) -> None:
-    """Copy the weights of the model file ``path`` into ``net`` (fine-tuning); the networks must match."""
-    if not path.is_file():
-        raise FileNotFoundError(f"LoopConfig.init_checkpoint: {path} does not exist or is not a file")
-    source = read_checkpoint(path, map_location="cpu").net
-    if source.config != net.config:
-        raise ValueError(
-            f"LoopConfig.init_checkpoint: {path} has model config {source.config.to_dict()}, the run has "
-            f"{net.config.to_dict()}; set the model section to the checkpoint's network"
-        )
-    if source.stats.to_dict() != net.stats.to_dict():
-        raise ValueError(f"LoopConfig.init_checkpoint: {path} has other normalization statistics than the run's")
-    net.load_state_dict(source.state_dict())
-    LOG.info("initial weights from %s", path)
-
-
-def _worker_error(error: Exception) -> Optional[Exception]:
-    """A DataLoader worker's error (``Caught ValueError in DataLoader worker process 0.`` + the worker's traceback) as
-    the same type with the worker's own one-line message; None when ``error`` is not one or cannot be rebuilt."""
-    head, _, rest = str(error).partition("\n")
-    lines = [line for line in rest.splitlines() if line.strip()]
-    if not (head.startswith("Caught ") and " in DataLoader worker " in head and lines):
-        return None
-    prefix = f"{type(error).__name__}: "
-    last = lines[-1]
-    message = last[last.index(prefix) + len(prefix) :] if prefix in last else last
-    try:
-        return type(error)(f"{message} ({head.split(' ', 2)[2].rstrip('.')})")
-    except Exception:  # an exception type that needs other arguments
-        return None
 
 
 def _stream_seed(seed: int, rank: int, stream: int) -> int:
@@ -171,7 +141,7 @@ class Trainer:
             torch.manual_seed(loop.seed)
             net = FlowDriveNet(config.model)
         if loop.init_checkpoint:
-            _load_initial_weights(net, Path(loop.init_checkpoint))
+            load_initial_weights(net, Path(loop.init_checkpoint))
         self.net = net.to(self.device)
         self.model: torch.nn.Module = self.net
         if self.info.distributed:
@@ -263,7 +233,7 @@ class Trainer:
                 self.epoch, self.batch_in_epoch = self.epoch + 1, 0
                 continue
             except Exception as error:  # a corrupt shard read by a loader worker: its one-line message
-                plain = _worker_error(error)
+                plain = worker_error(error)
                 if plain is None:
                     raise
                 raise plain from error

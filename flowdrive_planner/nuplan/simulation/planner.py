@@ -22,7 +22,6 @@ import functools
 import logging
 import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Type
 
@@ -51,6 +50,7 @@ from flowdrive_planner.nuplan.simulation.ego_fallback import (
     stationary_ego_states,
 )
 from flowdrive_planner.nuplan.simulation.lightning_checkpoint import read_lightning_checkpoint
+from flowdrive_planner.nuplan.simulation.planner_report import STAGE_REPORT_FIELDS, FlowDrivePlannerReport
 from flowdrive_planner.nuplan.simulation.trajectory import extend_constant_velocity, plan_to_ego_states
 from flowdrive_planner.planning import PLANNER_MODES, CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.fallback import brake_plan
@@ -62,8 +62,6 @@ __all__ = ["STAGE_REPORT_FIELDS", "FlowDrivePlanner", "FlowDrivePlannerReport", 
 LOG = logging.getLogger(__name__)
 
 CHECKPOINT_FORMATS = ("flowdrive", "official", "lightning")
-STAGE_REPORT_FIELDS: Dict[str, str] = {stage: stage.replace(".", "_") + "_runtimes" for stage in CORE_STAGES}
-"""Core stage (``Plan.timings_ms`` key) -> its :class:`FlowDrivePlannerReport` field."""
 
 
 def load_planner_network(
@@ -110,37 +108,6 @@ def _resolve_device(device: str) -> torch.device:
     if resolved.type == "cuda" and not torch.cuda.is_available():
         raise RuntimeError(f"FlowDrivePlanner: device {device!r} requested but CUDA is not available")
     return resolved
-
-
-@dataclass(frozen=True)
-class FlowDrivePlannerReport(PlannerReport):
-    """The devkit's runtime report plus per-step breakdowns (each becomes ``<field>_mean/_median/_std`` columns).
-
-    Attributes:
-        scene_conversion_runtimes: devkit input -> Scene per step [s]; a failed conversion counts up to its failure
-            (0.0 for a step that failed before converting, e.g. before :meth:`FlowDrivePlanner.initialize`).
-        planning_runtimes: the rest of the step per step [s]: FlowDriveCore.plan (features, network, scoring) and
-            the output trajectory, or the fallback plan of a failed step.
-        fallback_flags: 1.0 where the step returned a brake plan (failure or degraded input), else 0.0.
-        route_runtimes ... select_runtimes: the core's stages per step [s] (``Plan.timings_ms``, one field per
-            :data:`~flowdrive_planner.planning.stages.CORE_STAGES` entry, dots as underscores:
-            :data:`STAGE_REPORT_FIELDS`); 0.0 where the step did not run the stage (FlowDrive mode scores
-            nothing, a fallback stops at the failing stage, a step that failed before the core ran has 0.0 in all).
-    """
-
-    scene_conversion_runtimes: List[float]
-    planning_runtimes: List[float]
-    fallback_flags: List[float]
-    route_runtimes: List[float] = field(default_factory=list)
-    features_runtimes: List[float] = field(default_factory=list)
-    encode_runtimes: List[float] = field(default_factory=list)
-    sample_runtimes: List[float] = field(default_factory=list)
-    postprocess_runtimes: List[float] = field(default_factory=list)
-    score_runtimes: List[float] = field(default_factory=list)
-    score_context_runtimes: List[float] = field(default_factory=list)
-    score_track_runtimes: List[float] = field(default_factory=list)
-    score_metrics_runtimes: List[float] = field(default_factory=list)
-    select_runtimes: List[float] = field(default_factory=list)
 
 
 class FlowDrivePlanner(AbstractPlanner):
