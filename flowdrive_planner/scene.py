@@ -24,16 +24,16 @@ import numpy as np
 from flowdrive_planner.map_view import Lane, MapView
 from flowdrive_planner.validation import (
     MAX_ACCELERATION_MPS2,
-    MAX_COORDINATE_M,
-    MAX_HEADING_RAD,
     MAX_OBJECT_SIZE_M,
     MAX_SPEED_MPS,
     MAX_STEERING_ANGLE_RAD,
     MAX_TIME_S,
     MAX_YAW_RATE_RADPS,
     MIN_FRAME_INTERVAL_S,
-    check_array,
-    check_enum,
+    check_bool_mask,
+    check_box_sizes,
+    check_enum_codes,
+    check_global_poses,
     check_ids,
     check_magnitude,
     owned_array,
@@ -80,36 +80,6 @@ class TrafficLightStatus(IntEnum):
     YELLOW = 1
     RED = 2
     UNKNOWN = 3
-
-
-def _check_global_poses(name: str, poses: np.ndarray) -> None:
-    """Plausibility of global poses ``[..., 3]``: positions within MAX_COORDINATE_M, headings within MAX_HEADING_RAD."""
-    check_magnitude(name, poses[..., :2], MAX_COORDINATE_M, "MAX_COORDINATE_M", "m", "|x|, |y|")
-    check_magnitude(name, poses[..., 2], MAX_HEADING_RAD, "MAX_HEADING_RAD", "rad", "|heading|")
-
-
-def _check_sizes(name: str, sizes: np.ndarray) -> None:
-    """Box (width, length) ``[..., 2]`` in [0, MAX_OBJECT_SIZE_M]."""
-    if np.any(sizes < 0):
-        raise ValueError(f"{name}: expected non-negative (width, length), got a negative size")
-    check_magnitude(name, sizes, MAX_OBJECT_SIZE_M, "MAX_OBJECT_SIZE_M", "m", "(width, length)")
-
-
-def _enum_codes(name: str, value: object, shape: Tuple[Optional[int], ...], enum: type) -> np.ndarray:
-    """Read-only int64 codes of ``enum`` (an IntEnum); strings are refused with the accepted codes named."""
-    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
-    if raw.dtype.kind in "USO" and raw.size and not all(isinstance(item, (int, np.integer)) for item in raw.flat):
-        members = ", ".join(f"{member.name} = {member.value}" for member in enum)  # type: ignore[attr-defined]
-        raise ValueError(f"{name}: expected integer {enum.__name__} codes ({members}), got {raw.dtype} values")
-    return read_only(check_enum(name, check_array(name, raw, shape), enum))
-
-
-def _bool_mask(name: str, value: object, shape: Tuple[Optional[int], ...]) -> np.ndarray:
-    """Read-only bool mask; numbers other than 0 / 1 (NaN included) are refused rather than read as True."""
-    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
-    if raw.dtype.kind in "iuf" and raw.size and not np.all((raw == 0) | (raw == 1)):
-        raise ValueError(f"{name}: expected booleans (or 0 / 1), got {raw.dtype} values other than 0 / 1")
-    return owned_array(name, raw, shape, dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -183,7 +153,7 @@ class EgoState:
             )
         set_field(self, "time_s", time_s)
         rear_axle = owned_array("EgoState.rear_axle", self.rear_axle, (frames, 3))
-        _check_global_poses("EgoState.rear_axle", rear_axle)
+        check_global_poses("EgoState.rear_axle", rear_axle)
         set_field(self, "rear_axle", rear_axle)
         velocity = owned_array("EgoState.velocity", self.velocity, (frames, 2))
         check_magnitude("EgoState.velocity", velocity, MAX_SPEED_MPS, "MAX_SPEED_MPS", "m/s", "speeds", axis=True)
@@ -271,9 +241,9 @@ class AgentTracks:
             raise ValueError(f"AgentTracks.track_ids: expected unique ids, got {len(ids) - len(set(ids))} duplicates")
         count = len(ids)
         set_field(self, "track_ids", ids)
-        set_field(self, "types", _enum_codes("AgentTracks.types", self.types, (count,), AgentType))
+        set_field(self, "types", check_enum_codes("AgentTracks.types", self.types, (count,), AgentType))
         poses = owned_array("AgentTracks.poses", self.poses, (count, None, 3))
-        _check_global_poses("AgentTracks.poses", poses)
+        check_global_poses("AgentTracks.poses", poses)
         frames = poses.shape[1]
         set_field(self, "poses", poses)
         velocities = owned_array("AgentTracks.velocities", self.velocities, (count, frames, 2))
@@ -282,9 +252,9 @@ class AgentTracks:
         )
         set_field(self, "velocities", velocities)
         sizes = owned_array("AgentTracks.sizes", self.sizes, (count, frames, 2))
-        _check_sizes("AgentTracks.sizes", sizes)
+        check_box_sizes("AgentTracks.sizes", sizes)
         set_field(self, "sizes", sizes)
-        set_field(self, "valid", _bool_mask("AgentTracks.valid", self.valid, (count, frames)))
+        set_field(self, "valid", check_bool_mask("AgentTracks.valid", self.valid, (count, frames)))
 
     @classmethod
     def empty(cls, num_frames: int = 21) -> AgentTracks:
@@ -322,14 +292,14 @@ class StaticObjects:
     sizes: np.ndarray
 
     def __post_init__(self) -> None:
-        types = _enum_codes("StaticObjects.types", self.types, (None,), StaticObjectType)
+        types = check_enum_codes("StaticObjects.types", self.types, (None,), StaticObjectType)
         count = types.shape[0]
         set_field(self, "types", types)
         poses = owned_array("StaticObjects.poses", self.poses, (count, 3))
-        _check_global_poses("StaticObjects.poses", poses)
+        check_global_poses("StaticObjects.poses", poses)
         set_field(self, "poses", poses)
         sizes = owned_array("StaticObjects.sizes", self.sizes, (count, 2))
-        _check_sizes("StaticObjects.sizes", sizes)
+        check_box_sizes("StaticObjects.sizes", sizes)
         set_field(self, "sizes", sizes)
 
     @classmethod

@@ -33,9 +33,13 @@ __all__ = [
     "MIN_FRAME_INTERVAL_S",
     "check_array",
     "check_bool",
+    "check_bool_mask",
+    "check_box_sizes",
     "check_enum",
+    "check_enum_codes",
     "check_fields",
     "check_finite",
+    "check_global_poses",
     "check_ids",
     "check_int",
     "check_magnitude",
@@ -325,3 +329,33 @@ def known_fields(config_type: type, values: Mapping[str, Any]) -> Dict[str, Any]
     if unknown:
         raise ValueError(f"{config_type.__name__}: unknown keys {unknown}; expected a subset of {sorted(known)}")
     return dict(values)
+
+
+def check_global_poses(name: str, poses: np.ndarray) -> None:
+    """Plausibility of global poses ``[..., 3]``: positions within MAX_COORDINATE_M, headings within MAX_HEADING_RAD."""
+    check_magnitude(name, poses[..., :2], MAX_COORDINATE_M, "MAX_COORDINATE_M", "m", "|x|, |y|")
+    check_magnitude(name, poses[..., 2], MAX_HEADING_RAD, "MAX_HEADING_RAD", "rad", "|heading|")
+
+
+def check_box_sizes(name: str, sizes: np.ndarray) -> None:
+    """Box (width, length) ``[..., 2]`` in [0, MAX_OBJECT_SIZE_M]."""
+    if np.any(sizes < 0):
+        raise ValueError(f"{name}: expected non-negative (width, length), got a negative size")
+    check_magnitude(name, sizes, MAX_OBJECT_SIZE_M, "MAX_OBJECT_SIZE_M", "m", "(width, length)")
+
+
+def check_enum_codes(name: str, value: object, shape: Tuple[Optional[int], ...], enum: type) -> np.ndarray:
+    """Read-only int64 codes of ``enum`` (an IntEnum); strings are refused with the accepted codes named."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.dtype.kind in "USO" and raw.size and not all(isinstance(item, (int, np.integer)) for item in raw.flat):
+        members = ", ".join(f"{member.name} = {member.value}" for member in enum)  # type: ignore[attr-defined]
+        raise ValueError(f"{name}: expected integer {enum.__name__} codes ({members}), got {raw.dtype} values")
+    return read_only(check_enum(name, check_array(name, raw, shape), enum))
+
+
+def check_bool_mask(name: str, value: object, shape: Tuple[Optional[int], ...]) -> np.ndarray:
+    """Read-only bool mask; numbers other than 0 / 1 (NaN included) are refused rather than read as True."""
+    raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if raw.dtype.kind in "iuf" and raw.size and not np.all((raw == 0) | (raw == 1)):
+        raise ValueError(f"{name}: expected booleans (or 0 / 1), got {raw.dtype} values other than 0 / 1")
+    return owned_array(name, raw, shape, dtype=bool)
