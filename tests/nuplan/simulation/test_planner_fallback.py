@@ -14,7 +14,6 @@ import pytest
 pytest.importorskip("nuplan")
 
 import numpy as np
-import torch
 from nuplan.common.actor_state.state_representation import TimePoint
 from nuplan.planning.simulation.history.simulation_history_buffer import SimulationHistoryBuffer
 from nuplan.planning.simulation.planner.abstract_planner import PlannerInitialization, PlannerInput
@@ -22,7 +21,7 @@ from nuplan.planning.simulation.simulation_time_controller.simulation_iteration 
 from nuplan.planning.simulation.trajectory.interpolated_trajectory import InterpolatedTrajectory
 
 import flowdrive_planner.nuplan.simulation.planner as planner_module
-from flowdrive_planner.model import FlowDriveNet, ModelConfig, save_checkpoint
+from flowdrive_planner.model import save_checkpoint
 from flowdrive_planner.nuplan.simulation.ego_fallback import (
     is_finite_ego_state,
     newest_finite_ego_state,
@@ -31,6 +30,7 @@ from flowdrive_planner.nuplan.simulation.ego_fallback import (
 )
 from flowdrive_planner.nuplan.simulation.planner import FlowDrivePlanner
 from tests.nuplan.devkit_world import RoadScenario, ego_state, simulation_input
+from tests.planning.scenes import small_net
 
 START_X = 12.0  # [m] ego stays away from the map origin (y = -1.75 m, x > 12 m)
 STEP_US = 100_000
@@ -48,21 +48,7 @@ class FakeClock:
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    config = ModelConfig(
-        hidden_dim=32,
-        num_heads=2,
-        encoder_depth=1,
-        decoder_depth=1,
-        mixer_token_dim=16,
-        mixer_channel_dim=32,
-        time_frequency_dim=64,
-        dropout=0.0,
-        drop_path=0.0,
-    )
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(0)
-        net = FlowDriveNet(config)
-    return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "small.pt", net)
+    return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "small.pt", small_net(0))
 
 
 @pytest.fixture()
