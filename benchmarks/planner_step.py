@@ -22,24 +22,13 @@ import torch
 
 from flowdrive_planner.model import FlowDriveNet
 from flowdrive_planner.planning import CoreConfig, FlowDriveCore, SamplingConfig
+from flowdrive_planner.planning.stages import CORE_STAGES
 from flowdrive_planner.scene import AgentTracks, AgentType, EgoState, Lane, MapView, Scene, StaticObjects
 
 LANE_WIDTH = 3.5  # [m]
 SEGMENT_M = 20.0  # [m]
 HISTORY = 21  # frames
-STEPS = (
-    "route",
-    "features",
-    "encode",
-    "sample",
-    "postprocess",
-    "score",
-    "score.context",
-    "score.track",
-    "score.metrics",
-    "select",
-    "total",
-)
+STEPS = (*CORE_STAGES, "total")
 
 
 def _line(xs: np.ndarray, y: float) -> np.ndarray:

@@ -16,6 +16,7 @@ from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model import save_checkpoint
 from flowdrive_planner.planning import CoreConfig, FlowDriveCore, Plan, PostprocessConfig, ScoringOutcome
 from flowdrive_planner.planning.candidates import FlowSampler, SamplingConfig, decode_candidates
+from flowdrive_planner.planning.stages import CORE_STAGES
 from flowdrive_planner.scene import MapView, Scene, StaticObjects, StaticObjectType
 
 from .scenes import LANE_WIDTH, ego_history, lead_vehicle_scene, small_net, straight_road, vehicles
@@ -23,19 +24,7 @@ from .scenes import LANE_WIDTH, ego_history, lead_vehicle_scene, small_net, stra
 T = 40
 DT = 0.1
 TIMES = np.arange(1, T + 1) * DT
-RECIPE_STEPS = {
-    "route",
-    "features",
-    "encode",
-    "sample",
-    "postprocess",
-    "score",
-    "score.context",
-    "score.track",
-    "score.metrics",
-    "select",
-    "total",
-}
+RECIPE_STEPS = {*CORE_STAGES, "total"}  # the stages (tests/planning/test_stages.py pins them) and the whole call
 
 
 def warnings_of(caplog: pytest.LogCaptureFixture) -> List[logging.LogRecord]:
