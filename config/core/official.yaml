@@ -6,6 +6,8 @@ defaults:
   - default
   - _self_
 keep_previous_plan: false
+route_copies:
+  num_copies: 0
 sampling:                             # schedule stays the default's (uniform; imported official weights want official)
   num_steps: 8
   candidate_mode: independent

@@ -15,6 +15,9 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
 With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
 
+With ``route_copies.num_copies`` > 0, that many sampled candidates are also offered driven along the route
+centreline at their own distance profile, after the sampled ones (``planning/route_copies.py``).
+
 With ``budget.step_budget_s`` set, a :class:`~flowdrive_planner.planning.budget.BudgetGuard` is fed each step's
 total time and a step over its share of the budget makes the next steps sample fewer candidates or Euler steps
 (``planning/budget.py``); off by default.
@@ -52,6 +55,7 @@ from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_lim
 from flowdrive_planner.planning.plan import Plan
 from flowdrive_planner.planning.postprocess import PostprocessConfig, Postprocessor
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
+from flowdrive_planner.planning.route_copies import RouteCopyConfig, route_copies
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.scene import Lane, Scene
 from flowdrive_planner.scoring import ForecastConfig, RouteCenterline, ScorerConfig, TrackerConfig, route_centerline
@@ -93,6 +97,7 @@ class CoreConfig:
     require_route: bool = True  # no route lane in the map view: brake plan
     map_check_radius_m: float = 50.0  # [m]
     keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
+    route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=ScorerConfig)
@@ -311,6 +316,10 @@ class FlowDriveCore:
             if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
                 raise _PlanningError("non-finite or misshapen candidates after post-processing")
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
+            if scored and config.route_copies.enabled:
+                centerline = None if progress.route is None else progress.route.points
+                copies = route_copies(candidates, centerline, scene.ego.pose, scene.ego.speed, config.route_copies)
+                candidates = np.concatenate([candidates, copies])  # [K + N, T, 3], the copies last
             if scored and config.keep_previous_plan and self.previous is not None:
                 now = float(scene.ego.time_s[-1])
                 kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
