@@ -11,6 +11,7 @@ require_map: true                     # no lane within map_check_radius_m of ego
 require_route: true                   # no route lane in the map view -> brake plan
 map_check_radius_m: 50.0              # [m]
 keep_previous_plan: false             # offer the last returned plan, re-timed to now, as candidate 0 (scored modes)
+brake_candidate: false                # also score the fallback brake plan, as the last candidate (scored modes)
 route_copies:                         # sampled speed profiles driven along the route centreline (planning/route_copies.py)
   num_copies: 0                       # copies added after the sampled candidates (0: off), spread over the distance rank
   blend_time_s: 2.0                   # [s] ego's lateral offset and heading error vanish over the distance of this time

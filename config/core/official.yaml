@@ -6,6 +6,7 @@ defaults:
   - default
   - _self_
 keep_previous_plan: false
+brake_candidate: false
 route_copies:
   num_copies: 0
 sampling:                             # schedule stays the default's (uniform; imported official weights want official)

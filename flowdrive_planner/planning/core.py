@@ -16,7 +16,9 @@ With ``keep_previous_plan`` the plan returned at the previous step, re-timed to 
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
 
 With ``route_copies.num_copies`` > 0, that many sampled candidates are also offered driven along the route
-centreline at their own distance profile, after the sampled ones (``planning/route_copies.py``).
+centreline at their own distance profile, after the sampled ones (``planning/route_copies.py``). With
+``brake_candidate`` the brake plan of the fallback (``fallback.deceleration_mps2`` along the route / lane) is
+scored as the last candidate, so stopping is on offer when every sampled candidate collides or leaves the road.
 
 With ``budget.step_budget_s`` set, a :class:`~flowdrive_planner.planning.budget.BudgetGuard` is fed each step's
 total time and a step over its share of the budget makes the next steps sample fewer candidates or Euler steps
@@ -41,7 +43,7 @@ import torch
 from flowdrive_planner.config_mapping import check_types, from_mapping
 from flowdrive_planner.features import FlowDriveFeatures, build_features
 from flowdrive_planner.features.normalize import StateNormalizer
-from flowdrive_planner.geometry import local_to_global_poses
+from flowdrive_planner.geometry import global_to_local_poses, local_to_global_poses
 from flowdrive_planner.model.loading import load_network
 from flowdrive_planner.planning.budget import BudgetConfig, BudgetGuard, degraded_sampling
 from flowdrive_planner.planning.candidates import (
@@ -98,6 +100,7 @@ class CoreConfig:
     map_check_radius_m: float = 50.0  # [m]
     keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
     route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
+    brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=ScorerConfig)
@@ -320,6 +323,8 @@ class FlowDriveCore:
                 centerline = None if progress.route is None else progress.route.points
                 copies = route_copies(candidates, centerline, scene.ego.pose, scene.ego.speed, config.route_copies)
                 candidates = np.concatenate([candidates, copies])  # [K + N, T, 3], the copies last
+            if scored and config.brake_candidate:
+                candidates = np.concatenate([candidates, self._brake_candidate(scene, progress)[None]])
             if scored and config.keep_previous_plan and self.previous is not None:
                 now = float(scene.ego.time_s[-1])
                 kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
@@ -336,6 +341,13 @@ class FlowDriveCore:
                 progress.timings_ms[f"score.{name}"] = value
         with timer("select"):
             return self._select(scene, candidates, outcome, progress)
+
+    def _brake_candidate(self, scene: Scene, progress: _Progress) -> np.ndarray:
+        """The fallback brake plan in the ego frame ``[T, 3]`` (poses after the current one)."""
+        ego_pose = np.asarray(scene.ego.pose, dtype=np.float64)
+        path = brake_path(progress.route, progress.lane)
+        poses = brake_plan(self.config.fallback, self.times_s, ego_pose, scene.ego.speed, path)  # [T + 1, 3] global
+        return global_to_local_poses(poses[1:], ego_pose)
 
     def _select(
         self, scene: Scene, candidates: np.ndarray, outcome: Optional[ScoringOutcome], progress: _Progress
