@@ -1,7 +1,8 @@
 """Scenario families: one setup function per nuPlan-style scenario type, each drawing a road layout, the ego's
 route and behaviour, and the traffic that makes the type what it is (a lead, a queue, a red light, a crossing
-pedestrian, a parked car...). Every function takes a numpy Generator and returns a
-:class:`~flowdrive_planner.world.synthetic.world.ScenarioSetup` at the first logged frame (-2 s).
+pedestrian, a parked car...). Every function takes a numpy Generator and the
+:class:`~flowdrive_planner.world.synthetic.map_styles.MapStyle` its roads and junctions are drawn from, and returns
+a :class:`~flowdrive_planner.world.synthetic.world.ScenarioSetup` at the first logged frame (-2 s).
 """
 
 from __future__ import annotations
@@ -29,11 +30,12 @@ from flowdrive_planner.world.synthetic.families_road import (
     traversing_pickup_dropoff,
     waiting_for_pedestrian_to_cross,
 )
+from flowdrive_planner.world.synthetic.map_styles import MapStyle
 from flowdrive_planner.world.synthetic.world import ScenarioSetup
 
 __all__ = ["FAMILIES"]
 
-FAMILIES: Dict[str, Callable[[np.random.Generator], ScenarioSetup]] = {
+FAMILIES: Dict[str, Callable[[np.random.Generator, MapStyle], ScenarioSetup]] = {
     "stationary_in_traffic": stationary_in_traffic,
     "following_lane_with_lead": following_lane_with_lead,
     "following_lane_without_lead": following_lane_without_lead,

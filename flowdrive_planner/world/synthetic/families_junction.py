@@ -1,5 +1,5 @@
 """Intersection scenario families (starting turns, traffic-light traversal) and stationary-in-traffic: each
-takes a numpy Generator and returns a ScenarioSetup at -2 s."""
+takes a numpy Generator and the map style and returns a ScenarioSetup at -2 s."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from flowdrive_planner.world.synthetic.family_base import (
     lanes_forward,
 )
 from flowdrive_planner.world.synthetic.intersections import build_intersection, random_intersection_spec
+from flowdrive_planner.world.synthetic.map_styles import MapStyle
 from flowdrive_planner.world.synthetic.placement import (
     Occupancy,
     approach_lanes,
@@ -34,9 +35,13 @@ from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 from flowdrive_planner.world.synthetic.world import ScenarioSetup
 
 
-def _junction(rng: np.random.Generator, movement: str, arms: Optional[int] = None) -> Tuple[RoadNetwork, str]:
+def _junction(
+    rng: np.random.Generator, style: MapStyle, movement: str, arms: Optional[int] = None
+) -> Tuple[RoadNetwork, str]:
+    """A junction of the map ``style`` (4 arms with probability 0.65 unless ``arms`` is given) and a random
+    approach lane with a ``movement`` connector."""
     count = int(arms if arms is not None else (4 if rng.random() < 0.65 else 3))
-    road_network = build_intersection(random_intersection_spec(rng, count))
+    road_network = build_intersection(random_intersection_spec(rng, count, style))
     candidates = approach_lanes(road_network, movement)
     return road_network, str(rng.choice(candidates))
 
@@ -101,18 +106,18 @@ def _at_line(
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def starting_left_turn(rng: np.random.Generator) -> ScenarioSetup:
-    road_network, approach = _junction(rng, "left")
+def starting_left_turn(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network, approach = _junction(rng, style, "left")
     return _at_line(rng, road_network, approach, "left", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
 
 
-def starting_right_turn(rng: np.random.Generator) -> ScenarioSetup:
-    road_network, approach = _junction(rng, "right")
+def starting_right_turn(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network, approach = _junction(rng, style, "right")
     return _at_line(rng, road_network, approach, "right", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
 
 
-def starting_straight_traffic_light_intersection_traversal(rng: np.random.Generator) -> ScenarioSetup:
-    road_network, approach = _junction(rng, "straight")
+def starting_straight_traffic_light_intersection_traversal(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network, approach = _junction(rng, style, "straight")
     if rng.random() < 0.5:
         return _at_line(rng, road_network, approach, "straight", float(rng.uniform(0.3, 2.5)), int(rng.integers(0, 2)))
     limit = road_network.lane(approach).speed_limit_mps or 13.4
@@ -127,12 +132,12 @@ def starting_straight_traffic_light_intersection_traversal(rng: np.random.Genera
     )
 
 
-def stationary_in_traffic(rng: np.random.Generator) -> ScenarioSetup:
+def stationary_in_traffic(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
     if rng.random() < 0.6:
         movement = str(rng.choice(["straight", "straight", "left", "right"]))
-        road_network, approach = _junction(rng, movement)
+        road_network, approach = _junction(rng, style, movement)
         return _at_line(rng, road_network, approach, movement, float(rng.uniform(12.0, 22.0)), int(rng.integers(1, 4)))
-    road_network = draw_road(rng, speed_limit=float(rng.choice([8.9, 11.2, 13.4, 15.6])))
+    road_network = draw_road(rng, style, speed_limit=float(rng.choice([8.9, 11.2, 13.4, 15.6])))
     lane_k = int(rng.integers(0, lanes_forward(road_network)))
     route = road_route(road_network, f"r0:0:f{lane_k}")
     occupancy = Occupancy(road_network)

@@ -1,5 +1,5 @@
 """Road scenario families (lane following, leads, speeds, lane changes, overtaking, nudging, pick-up/drop-off,
-crossing pedestrians): each takes a numpy Generator and returns a ScenarioSetup at -2 s."""
+crossing pedestrians): each takes a numpy Generator and the map style and returns a ScenarioSetup at -2 s."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from flowdrive_planner.world.synthetic.family_base import (
     road_base,
     speed_limit_of,
 )
+from flowdrive_planner.world.synthetic.map_styles import MapStyle
 from flowdrive_planner.world.synthetic.placement import (
     Occupancy,
     background_road_traffic,
@@ -54,8 +55,8 @@ def _free_flow(
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def following_lane_without_lead(rng: np.random.Generator) -> ScenarioSetup:
-    return _free_flow(rng, draw_road(rng), (0.5, 1.5), 140.0, (0.85, 1.0), (0.8, 1.0))
+def following_lane_without_lead(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    return _free_flow(rng, draw_road(rng, style), (0.5, 1.5), 140.0, (0.85, 1.0), (0.8, 1.0))
 
 
 def _with_lead(
@@ -92,18 +93,18 @@ def _with_lead(
     return decorate(rng, setup, road_network, route, occupancy), occupancy
 
 
-def following_lane_with_lead(rng: np.random.Generator) -> ScenarioSetup:
-    road_network = draw_road(rng)
+def following_lane_with_lead(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network = draw_road(rng, style)
     return _with_lead(rng, road_network, float(rng.uniform(0.55, 0.85)), float(rng.uniform(12.0, 35.0)))[0]
 
 
-def low_magnitude_speed(rng: np.random.Generator) -> ScenarioSetup:
-    road_network = draw_road(rng, speed_limit=float(rng.choice([8.9, 11.2])))
+def low_magnitude_speed(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network = draw_road(rng, style, speed_limit=float(rng.choice([8.9, 11.2])))
     return _with_lead(rng, road_network, 0.5, float(rng.uniform(6.0, 12.0)), max_speed=float(rng.uniform(1.5, 3.5)))[0]
 
 
-def stopping_with_lead(rng: np.random.Generator) -> ScenarioSetup:
-    road_network = draw_road(rng, speed_limit=float(rng.choice([11.2, 13.4, 15.6])))
+def stopping_with_lead(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network = draw_road(rng, style, speed_limit=float(rng.choice([11.2, 13.4, 15.6])))
     factor = float(rng.uniform(0.55, 0.8))
     setup, _ = _with_lead(rng, road_network, factor, float(rng.uniform(12.0, 25.0)))
     lead = setup.vehicles[0]
@@ -113,14 +114,14 @@ def stopping_with_lead(rng: np.random.Generator) -> ScenarioSetup:
     return setup
 
 
-def high_magnitude_speed(rng: np.random.Generator) -> ScenarioSetup:
-    road_network = draw_road(rng, speed_limit=float(rng.choice([20.1, 22.4, 25.0])))
+def high_magnitude_speed(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network = draw_road(rng, style, speed_limit=float(rng.choice([20.1, 22.4, 25.0])))
     return _free_flow(rng, road_network, (0.3, 0.8), 120.0, (0.92, 1.0), (0.93, 1.0))
 
 
-def near_multiple_vehicles(rng: np.random.Generator) -> ScenarioSetup:
+def near_multiple_vehicles(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
     road_network = draw_road(
-        rng, lanes_forward=int(rng.integers(2, 4)), speed_limit=float(rng.choice([11.2, 13.4, 15.6, 17.9]))
+        rng, style, lanes_forward=int(rng.integers(2, 4)), speed_limit=float(rng.choice([11.2, 13.4, 15.6, 17.9]))
     )
     lanes = lanes_forward(road_network)
     lane_k = int(rng.integers(0, lanes))
@@ -150,8 +151,8 @@ def near_multiple_vehicles(rng: np.random.Generator) -> ScenarioSetup:
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def changing_lane(rng: np.random.Generator) -> ScenarioSetup:
-    road_network = draw_road(rng, lanes_forward=int(rng.integers(2, 4)))
+def changing_lane(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network = draw_road(rng, style, lanes_forward=int(rng.integers(2, 4)))
     lanes = lanes_forward(road_network)
     lane_k = int(rng.integers(0, lanes))
     side = "right" if lane_k == 0 else ("left" if lane_k == lanes - 1 else str(rng.choice(["left", "right"])))
@@ -169,9 +170,9 @@ def changing_lane(rng: np.random.Generator) -> ScenarioSetup:
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def overtaking_slow_lead(rng: np.random.Generator) -> ScenarioSetup:
+def overtaking_slow_lead(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
     road_network = draw_road(
-        rng, lanes_forward=int(rng.integers(2, 4)), speed_limit=float(rng.choice([13.4, 15.6, 17.9]))
+        rng, style, lanes_forward=int(rng.integers(2, 4)), speed_limit=float(rng.choice([13.4, 15.6, 17.9]))
     )
     lanes = lanes_forward(road_network)
     lane_k = int(rng.integers(1, lanes))
@@ -198,8 +199,10 @@ def overtaking_slow_lead(rng: np.random.Generator) -> ScenarioSetup:
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def nudging_around_parked_vehicle(rng: np.random.Generator) -> ScenarioSetup:
-    road_network = draw_road(rng, lanes_forward=1, speed_limit=float(rng.choice([8.9, 11.2, 13.4])), curved=False)
+def nudging_around_parked_vehicle(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
+    road_network = draw_road(
+        rng, style, lanes_forward=1, speed_limit=float(rng.choice([8.9, 11.2, 13.4])), curved=False
+    )
     s0 = float(rng.uniform(20.0, 35.0))
     route, occupancy, specs = road_base(rng, road_network, 0, s0, float(rng.uniform(0.3, 0.8)), reserve_ahead=120.0)
     path = road_network.path(route)
@@ -224,10 +227,10 @@ def nudging_around_parked_vehicle(rng: np.random.Generator) -> ScenarioSetup:
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def traversing_pickup_dropoff(rng: np.random.Generator) -> ScenarioSetup:
+def traversing_pickup_dropoff(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
     start = float(rng.uniform(60.0, 100.0))
     bay = (start, start + float(rng.uniform(22.0, 35.0)))
-    road_network = draw_road(rng, speed_limit=float(rng.choice([8.9, 11.2, 13.4])), pickup=bay, curved=False)
+    road_network = draw_road(rng, style, speed_limit=float(rng.choice([8.9, 11.2, 13.4])), pickup=bay, curved=False)
     lanes = lanes_forward(road_network)
     s0 = float(rng.uniform(20.0, 40.0))
     route, occupancy, specs = road_base(rng, road_network, lanes - 1, s0, float(rng.uniform(0.5, 1.2)))
@@ -246,9 +249,13 @@ def traversing_pickup_dropoff(rng: np.random.Generator) -> ScenarioSetup:
     return decorate(rng, setup, road_network, route, occupancy)
 
 
-def waiting_for_pedestrian_to_cross(rng: np.random.Generator) -> ScenarioSetup:
+def waiting_for_pedestrian_to_cross(rng: np.random.Generator, style: MapStyle) -> ScenarioSetup:
     spec = random_road_spec(
-        rng, curved=False, lanes_forward=int(rng.integers(1, 3)), speed_limit=float(rng.choice([8.9, 11.2, 13.4]))
+        rng,
+        curved=False,
+        lanes_forward=int(rng.integers(1, 3)),
+        speed_limit=float(rng.choice([8.9, 11.2, 13.4])),
+        style=style,
     )
     width, lanes = spec.lane_width, spec.lanes_forward
     lane_k = int(rng.integers(0, lanes))

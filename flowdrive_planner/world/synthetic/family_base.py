@@ -10,6 +10,7 @@ import numpy as np
 
 from flowdrive_planner.scene import AgentType, StaticObjectType, VehicleParameters
 from flowdrive_planner.world.synthetic.agents import VehicleSpec
+from flowdrive_planner.world.synthetic.map_styles import MapStyle
 from flowdrive_planner.world.synthetic.placement import (
     Occupancy,
     background_road_traffic,
@@ -41,13 +42,17 @@ HISTORY_S = 2.0
 
 def draw_road(
     rng: np.random.Generator,
+    style: MapStyle,
     lanes_forward: Optional[int] = None,
     speed_limit: Optional[float] = None,
     crosswalk: Optional[float] = None,
     pickup: Optional[Tuple[float, float]] = None,
     curved: Optional[bool] = None,
 ) -> RoadNetwork:
-    spec = random_road_spec(rng, curved=curved, lanes_forward=lanes_forward, speed_limit=speed_limit)
+    """A road of the map ``style`` (:func:`random_road_spec`; the given lanes, limit and curvature fixed), long
+    enough for the limit, with an optional mid-block crosswalk at arc length ``crosswalk`` [m] and a pick-up /
+    drop-off bay ``pickup`` (start, end arc lengths [m])."""
+    spec = random_road_spec(rng, curved=curved, lanes_forward=lanes_forward, speed_limit=speed_limit, style=style)
     length = max(300.0, 60.0 + 17.0 * spec.speed_limit + 120.0)
     crosswalks = () if crosswalk is None else (crosswalk,)
     return build_road(replace(spec, length=length, crosswalks=crosswalks, pickup_dropoff=pickup))

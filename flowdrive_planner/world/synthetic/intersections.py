@@ -7,14 +7,15 @@ Arm ``a`` points outward along ``u_a``; its outgoing lanes lie right of ``u_a`` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import List, Tuple
+from dataclasses import dataclass, replace
+from typing import List, Tuple, Union
 
 import numpy as np
 import shapely
 from shapely.geometry import MultiPoint, Polygon
 
 from flowdrive_planner.geometry import wrap_angle
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE, MapStyle, resolve_map_style
 from flowdrive_planner.world.synthetic.road_network import LaneSpec, MapBuilder, RoadNetwork, offset_polyline
 from flowdrive_planner.world.synthetic.roads import RoadLanes, add_road
 from flowdrive_planner.world.synthetic.signals import SignalPlan
@@ -26,6 +27,7 @@ CONNECTOR_POINTS = 40  # samples per connector curve
 CROSSWALK_NEAR_M = 4.5  # crosswalk extent inside the stop line [m]: from stop - 4.5 to stop - 0.5
 CROSSWALK_FAR_M = 0.5
 ALL_RED_S = 2.0  # clearance after each yellow [s]
+RIGHT_ANGLE_TOLERANCE_RAD = 1e-6  # arms within this of a right angle are treated as exactly square
 CURB_ALLOWANCE_M = 0.75  # the intersection surface extends this far beyond the hull and connectors [m]
 
 
@@ -34,7 +36,8 @@ class IntersectionSpec:
     """Parameters of a signalised intersection.
 
     Attributes:
-        arm_angles: outward direction of each arm [rad] (4 arms at right angles, or 3 for a T).
+        arm_angles: outward direction of each arm [rad] (4 arms, or 3 for a T; at right angles in the standard map
+            style, the crossing road or the stem turned off them in a skewed one).
         lanes_in / lanes_out: lanes towards / away from the centre per arm (1-3).
         lane_width: lane width [m].
         arm_length: arm length from the stop line [m].
@@ -106,13 +109,25 @@ def _movement(angle_in: float, angle_out: float) -> str:
     return "left" if turn > 0 else "right"
 
 
+def _clearance(own_half_width: float, crossing_half_width: float, between: float) -> float:
+    """Distance [m] along an arm from the centre to where its lanes (``own_half_width`` [m] either side) clear a
+    crossing road of ``crossing_half_width`` [m] at the angle ``between`` [rad] to it: the crossing half width
+    at a right angle (within :data:`RIGHT_ANGLE_TOLERANCE_RAD`, the same float operations as ever), else
+    ``(crossing + own * |cos|) / |sin|`` (the arm's corner on the acute side reaches the crossing road first)."""
+    if abs(abs(between) - np.pi / 2) < RIGHT_ANGLE_TOLERANCE_RAD:
+        return crossing_half_width
+    return (crossing_half_width + own_half_width * abs(np.cos(between))) / abs(np.sin(between))
+
+
 def _stop_distances(spec: IntersectionSpec) -> List[float]:
     distances = []
-    for angle in spec.arm_angles:
+    for a, angle in enumerate(spec.arm_angles):
+        own = max(spec.lanes_in[a], spec.lanes_out[a]) * spec.lane_width
         crossing = [
-            max(spec.lanes_in[b], spec.lanes_out[b]) * spec.lane_width
+            _clearance(own, max(spec.lanes_in[b], spec.lanes_out[b]) * spec.lane_width, between)
             for b, other in enumerate(spec.arm_angles)
-            if abs(abs(float(wrap_angle(other - angle))) - np.pi / 2) < np.deg2rad(30.0)
+            for between in [float(wrap_angle(other - angle))]
+            if abs(abs(between) - np.pi / 2) < np.deg2rad(30.0)
         ]
         distances.append(max(crossing, default=spec.lane_width) + spec.corner_margin)
     return distances
@@ -243,20 +258,29 @@ def build_intersection(spec: IntersectionSpec) -> RoadNetwork:
     return builder.build("four_way" if len(spec.arm_angles) == 4 else "t_junction", signals)
 
 
-def random_intersection_spec(rng: np.random.Generator, arms: int = 4) -> IntersectionSpec:
-    """Draw a realistic :class:`IntersectionSpec` with ``arms`` (3 or 4) arms."""
+def random_intersection_spec(
+    rng: np.random.Generator, arms: int = 4, style: Union[str, MapStyle] = DEFAULT_MAP_STYLE
+) -> IntersectionSpec:
+    """Draw a realistic :class:`IntersectionSpec` with ``arms`` (3 or 4) arms, lane widths, corner margins and
+    arm skew of the map ``style`` (standard: lanes of 3-3.75 m, margins of 9-12 m, right angles).
+
+    A skewed style turns the crossing road (arms 1 and 3 of a 4-way junction, the stem of a T) by one angle
+    drawn last (after every draw of the standard style, which draws nothing more): the crossing stays a straight
+    road, meeting the main road at ``90 deg +- arm_skew_rad``."""
+    map_style = resolve_map_style(style)
     rotation = float(rng.uniform(-np.pi, np.pi))
-    width = float(rng.uniform(3.0, 3.75))
+    width = float(rng.uniform(*map_style.lane_width_m))
     main = int(rng.integers(1, 3))
     side = int(rng.integers(1, 3))
     if arms == 4:
-        angles = tuple(float(wrap_angle(rotation + k * np.pi / 2)) for k in range(4))
+        turns: Tuple[int, ...] = (0, 1, 2, 3)
         lanes: Tuple[int, ...] = (main, side, main, side)
         green = tuple(float(rng.uniform(8.0, 14.0)) for _ in range(4))
     else:
-        angles = tuple(float(wrap_angle(rotation + k * np.pi / 2)) for k in (0, 2, 3))
+        turns = (0, 2, 3)
         lanes = (main, main, side)
         green = tuple(float(rng.uniform(8.0, 14.0)) for _ in range(3))
+    angles = tuple(float(wrap_angle(rotation + k * np.pi / 2)) for k in turns)
     limit = float(rng.choice([8.9, 11.2, 13.4, 15.6]))
     spec = IntersectionSpec(
         arm_angles=angles,
@@ -265,10 +289,14 @@ def random_intersection_spec(rng: np.random.Generator, arms: int = 4) -> Interse
         lane_width=width,
         arm_length=float(rng.uniform(110, 150)),
         speed_limit=limit,
-        corner_margin=float(rng.uniform(9.0, 12.0)),
+        corner_margin=float(rng.uniform(*map_style.corner_margin_m)),
         center=(float(rng.uniform(-500, 500)), float(rng.uniform(-500, 500))),
         green_s=green,
         offset_s=float(rng.uniform(0.0, 60.0)),
         segment_length=float(rng.uniform(50.0, 75.0)),
     )
+    if map_style.arm_skew_rad > 0:
+        skew = float(rng.uniform(-map_style.arm_skew_rad, map_style.arm_skew_rad))
+        skewed = tuple(float(wrap_angle(rotation + k * np.pi / 2 + (skew if k % 2 else 0.0))) for k in turns)
+        spec = replace(spec, arm_angles=skewed)
     return spec

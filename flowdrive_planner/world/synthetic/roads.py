@@ -10,11 +10,12 @@ into clothoid-like ramps; forward lanes lie to its right (right-hand traffic), b
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Optional, Tuple
+from typing import List, Optional, Tuple, Union
 
 import numpy as np
 from shapely.geometry import Polygon
 
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE, MapStyle, resolve_map_style
 from flowdrive_planner.world.synthetic.road_network import LaneSpec, MapBuilder, RoadNetwork, offset_polyline
 
 __all__ = ["RoadLanes", "RoadSpec", "add_road", "build_road", "random_road_spec", "reference_line", "sample_between"]
@@ -33,7 +34,7 @@ class RoadSpec:
     Attributes:
         length: road length [m].
         lanes_forward / lanes_backward: lanes per direction (1-3; backward may be 0 for a one-way road).
-        lane_width: lane width [m] (3-3.75).
+        lane_width: lane width [m] (3-3.75 in the standard map style).
         speed_limit: speed limit [m/s] (8-25).
         curvature: sections ``(length [m], curvature [1/m])`` after the start; the rest of the road is straight.
         segment_length: roadblock length [m].
@@ -234,18 +235,22 @@ def random_road_spec(
     lanes_forward: Optional[int] = None,
     speed_limit: Optional[float] = None,
     length: float = 320.0,
+    style: Union[str, MapStyle] = DEFAULT_MAP_STYLE,
 ) -> RoadSpec:
-    """Draw a realistic :class:`RoadSpec`: 1-3 lanes per direction of 3-3.75 m, 8-25 m/s, gentle curves."""
+    """Draw a realistic :class:`RoadSpec`: 1-3 lanes per direction, 8-25 m/s, lane widths and curves of the map
+    ``style`` (standard: lanes of 3-3.75 m, half the roads curved with a lateral acceleration <= 2 m/s^2 at the
+    limit and radii >= 60 m)."""
+    map_style = resolve_map_style(style)
     forward = int(rng.integers(1, 4)) if lanes_forward is None else lanes_forward
     backward = int(rng.integers(1, 4))
-    width = float(rng.uniform(3.0, 3.75))
+    width = float(rng.uniform(*map_style.lane_width_m))
     limit = float(rng.choice([8.9, 11.2, 13.4, 15.6, 17.9, 20.1, 22.4, 25.0])) if speed_limit is None else speed_limit
     curvature: Tuple[Tuple[float, float], ...] = ()
-    is_curved = bool(rng.random() < 0.5) if curved is None else curved
+    is_curved = bool(rng.random() < map_style.curved_probability) if curved is None else curved
     if is_curved:
-        # Radius large enough for a lateral acceleration <= 2 m/s^2 at the speed limit, and >= 60 m.
-        min_radius = max(60.0, limit**2 / 2.0)
-        radius = float(rng.uniform(min_radius, 2.5 * min_radius))
+        # Radius large enough for the style's lateral acceleration at the speed limit, and >= its minimum radius.
+        min_radius = map_style.min_curve_radius(limit)
+        radius = float(rng.uniform(min_radius, map_style.curve_radius_spread * min_radius))
         sign = float(rng.choice([-1.0, 1.0]))
         first = float(rng.uniform(40.0, 100.0))
         curvature = ((first, 0.0), (float(rng.uniform(60.0, 150.0)), sign / radius))

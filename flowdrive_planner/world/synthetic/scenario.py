@@ -26,6 +26,7 @@ from flowdrive_planner.scene import (
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.synthetic.agents import VehicleSpec
 from flowdrive_planner.world.synthetic.expert import ExpertIntent
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE
 from flowdrive_planner.world.synthetic.road_network import RoadNetwork
 
 __all__ = ["HISTORY_FRAMES", "SCENARIO_STEPS", "STEP_S", "Scenario"]
@@ -56,6 +57,9 @@ class Scenario:
         fleet_state: ``[T, n, 3]`` their (arc length [m], speed [m/s], acceleration [m/s^2]) along their paths.
         vehicle: ego geometry.
         start_index: frame of scenario time 0.
+        map_style: name of the map style its road or junction was drawn from
+            (:mod:`~flowdrive_planner.world.synthetic.map_styles`; ``generate_scenario(seed, scenario_type,
+            map_style)`` regenerates it).
     """
 
     token: str
@@ -74,6 +78,7 @@ class Scenario:
     fleet_state: np.ndarray
     vehicle: VehicleParameters = field(default_factory=VehicleParameters)
     start_index: int = HISTORY_FRAMES - 1
+    map_style: str = DEFAULT_MAP_STYLE
 
     @property
     def num_frames(self) -> int:

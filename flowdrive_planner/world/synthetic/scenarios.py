@@ -4,12 +4,17 @@
 scenario with another (both derived from the seed), so ``generate_scenario(seed)`` equals
 ``generate_scenario(seed, its_type)`` and the same seed always gives a byte-identical scenario. A generated log
 is checked (no ego collision, ego inside the drivable area); a failed attempt is redrawn with a derived stream.
+
+The roads and junctions come from a map style (:mod:`~flowdrive_planner.world.synthetic.map_styles`, ``standard``
+unless given); the same seed and type in another style is another scenario, with its own token
+``syn_{style}_{seed:010d}`` (``standard`` keeps ``syn_{seed:010d}``).
 """
 
 from __future__ import annotations
 
 import logging
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from dataclasses import replace
+from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import shapely
@@ -17,6 +22,7 @@ import shapely
 from flowdrive_planner.boxes import box_corners, boxes_overlap
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.synthetic.families import FAMILIES
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE, MapStyle, resolve_map_style
 from flowdrive_planner.world.synthetic.scenario import Scenario
 from flowdrive_planner.world.synthetic.world import rollout
 
@@ -26,6 +32,7 @@ __all__ = [
     "check_scenario",
     "generate_scenario",
     "sample_scenario_type",
+    "synthetic_token",
     "type_histogram",
 ]
 
@@ -121,27 +128,52 @@ def check_scenario(scenario: Scenario) -> Optional[str]:
     return None
 
 
-def generate_scenario(seed: int, scenario_type: Optional[str] = None) -> Scenario:
-    """The scenario of ``seed`` (type drawn from the frequencies unless given); deterministic."""
+def synthetic_token(seed: int, map_style: Union[str, MapStyle] = DEFAULT_MAP_STYLE) -> str:
+    """The token of the scenario of ``seed`` in ``map_style``: ``syn_{seed:010d}`` in the standard style,
+    ``syn_{style}_{seed:010d}`` in any other."""
+    name = resolve_map_style(map_style).name
+    return f"syn_{int(seed):010d}" if name == DEFAULT_MAP_STYLE else f"syn_{name}_{int(seed):010d}"
+
+
+def generate_scenario(
+    seed: int, scenario_type: Optional[str] = None, map_style: Union[str, MapStyle] = DEFAULT_MAP_STYLE
+) -> Scenario:
+    """The scenario of ``seed`` (type drawn from the frequencies unless given) with roads and junctions of
+    ``map_style`` (a registered name or a :class:`MapStyle`); deterministic.
+
+    Raises:
+        ValueError: an unknown scenario type or map style.
+    """
     seed = int(seed)
+    style = resolve_map_style(map_style)
     name = sample_scenario_type(seed) if scenario_type is None else scenario_type
     if name not in FAMILIES:
         raise ValueError(f"generate_scenario.scenario_type: expected one of {list(FAMILIES)}, got {name!r}")
+    token = synthetic_token(seed, style)
     failures: List[str] = []
     scenario: Optional[Scenario] = None
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng([seed, 1, attempt])
         try:
-            setup = FAMILIES[name](rng)
+            setup = FAMILIES[name](rng, style)
         except (ValueError, IndexError) as error:  # a layout without the needed lanes: redraw
             failures.append(f"setup: {error}")
             continue
-        scenario = rollout(setup, f"syn_{seed:010d}", name, seed)
+        scenario = rollout(setup, token, name, seed)
+        if style.name != DEFAULT_MAP_STYLE:
+            scenario = replace(scenario, map_style=style.name)
         problem = check_scenario(scenario)
         if problem is None:
             return scenario
         failures.append(problem)
-    LOGGER.warning("scenario seed %d (%s): no clean attempt in %d (%s)", seed, name, MAX_ATTEMPTS, "; ".join(failures))
+    LOGGER.warning(
+        "scenario seed %d (%s, %s map style): no clean attempt in %d (%s)",
+        seed,
+        name,
+        style.name,
+        MAX_ATTEMPTS,
+        "; ".join(failures),
+    )
     if scenario is None:
-        raise RuntimeError(f"generate_scenario: seed {seed} ({name}) could not be set up: {failures}")
+        raise RuntimeError(f"generate_scenario: seed {seed} ({name}, {style.name}) could not be set up: {failures}")
     return scenario
