@@ -134,6 +134,7 @@ def test_suite_configs_load_by_their_name(file: ConfigFile) -> None:
     assert len({case.seed for case in cases}) == len(cases)
     assert [case.scenario_type for case in cases[:: node["scenarios_per_type"]]] == node["types"]
     assert reactive is bool(node.get("simulation", {}).get("reactive", False))
+    assert {case.map_style for case in cases} == {node.get("map_style", "standard")}
 
 
 def test_suites_share_no_seed_with_each_other_or_with_training_data() -> None:

@@ -88,6 +88,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from flowdrive_planner.world.simulation.failure_table import failure_table
     from flowdrive_planner.world.simulation.suite import (
         QUICK_TYPES,
+        cases_map_style,
         format_tables,
         load_suite,
         results_payload,
@@ -123,13 +124,16 @@ def _simulate(args: argparse.Namespace) -> int:
     )
     elapsed = time.perf_counter() - tic
     mode = "reactive" if reactive else "non-reactive"
-    print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}, {elapsed:.1f} s)")
+    map_style = cases_map_style(cases)
+    style_text = "" if map_style == "standard" else f", {map_style} map style"
+    print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}{style_text}, {elapsed:.1f} s)")
     if args.quick:
         print(QUICK_SELECTION_NOTE.format(count=len(cases), suite=args.suite))
     print(format_tables(scores, per_scenario=args.per_scenario))
     meta: Dict[str, object] = {
         "planner": args.planner,
         "suite": args.suite,
+        "map_style": map_style,
         "reactive": reactive,
         "scenarios": len(cases),
         "seconds": round(elapsed, 1),

@@ -136,7 +136,7 @@ def evaluations(plan: AblationPlan) -> List[Evaluation]:
 
 def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Path:
     """Run one evaluation on the suite (skipped when its JSON exists); returns the JSON path."""
-    from flowdrive_planner.world.simulation.suite import load_suite, run_suite, write_results
+    from flowdrive_planner.world.simulation.suite import cases_map_style, load_suite, run_suite, write_results
 
     path = Path(plan.root) / "eval" / f"{evaluation_name(item, plan.per_type)}.json"
     if path.is_file():
@@ -166,6 +166,7 @@ def evaluate(plan: AblationPlan, item: Evaluation, progress: bool = True) -> Pat
         "strategy": item.strategy,
         "reactive": item.reactive,
         "suite": plan.suite,
+        "map_style": cases_map_style(cases),
         "per_type": plan.per_type,
         "scenarios": len(cases),
         "seconds": seconds,

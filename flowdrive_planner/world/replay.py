@@ -48,8 +48,8 @@ def find_record(directory: Union[str, Path], token: Optional[str] = None) -> Pat
 
 
 def record_scenario(record: RunRecord) -> Scenario:
-    """The recorded scenario, regenerated from its seed and type."""
-    return generate_scenario(record.seed, record.scenario_type)
+    """The recorded scenario, regenerated from its seed, type and map style."""
+    return generate_scenario(record.seed, record.scenario_type, record.map_style)
 
 
 def infraction_markers(record: RunRecord, step: int) -> List[Marker]:

@@ -64,7 +64,7 @@ def test_rounds_use_fresh_training_seeds_below_every_suite(tmp_path: Path) -> No
     seeds = [seed for r in range(plan.rounds) for seed in plan.round_seeds(r)]
     assert len(set(seeds)) == 200 and min(seeds) == 999_999_800 and max(seeds) == 999_999_999
     suite_seeds = {case.seed for name in suite_names() for case in load_suite(name)[0]}
-    assert {"synthetic-val", "synthetic-test"} <= set(suite_names()) and len(suite_seeds) == 300
+    assert {"synthetic-val", "synthetic-test", "synthetic-heldout"} <= set(suite_names()) and len(suite_seeds) == 450
     assert not set(seeds) & suite_seeds and max(seeds) < lowest_suite_seed() <= min(suite_seeds)
     with pytest.raises(ValueError, match="suites' seeds"):
         DaggerPlan(root=tmp_path, data=tmp_path, rounds=4, scenarios_per_round=51, first_seed=999_999_800)

@@ -14,6 +14,7 @@ from nuplan.planning.utils.multithreading.worker_pool import WorkerPool
 
 from flowdrive_planner.nuplan.synthetic.scenario import MAP_PREFIX, SyntheticScenario, synthetic_world
 from flowdrive_planner.world.simulation.suite import load_suite
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE
 
 __all__ = ["SyntheticMapFactory", "SyntheticScenarioBuilder"]
 
@@ -72,8 +73,20 @@ class SyntheticScenarioBuilder(AbstractScenarioBuilder):
         return RepartitionStrategy.INLINE
 
     def all_scenarios(self) -> List[SyntheticScenario]:
-        """The suite's scenarios after ``per_type`` and ``types`` (nothing is generated yet)."""
+        """The suite's scenarios after ``per_type`` and ``types`` (nothing is generated yet).
+
+        Raises:
+            ValueError: a suite of another map style than ``standard`` (the devkit scenarios are standard-style
+                only; run such a suite with ``flowdrive simulate``).
+        """
         cases, _ = load_suite(self.suite, per_type=self.per_type, only_types=self.types)
+        styles = sorted({case.map_style for case in cases} - {DEFAULT_MAP_STYLE})
+        if styles:
+            raise ValueError(
+                f"SyntheticScenarioBuilder.suite: {self.suite!r} uses the {styles} map style; the devkit adapter "
+                f"builds {DEFAULT_MAP_STYLE} scenarios only (run that suite with flowdrive simulate --suite "
+                f"{self.suite})"
+            )
         return [SyntheticScenario(case.seed, case.scenario_type) for case in cases]
 
     def get_scenarios(self, scenario_filter: ScenarioFilter, worker: WorkerPool) -> List[AbstractScenario]:

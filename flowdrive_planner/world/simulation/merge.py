@@ -1,7 +1,7 @@
 """Results files of one evaluation split into parts (``--types`` chunks, machines, resumed runs) joined into one.
 
-The parts must agree on everything that decides a score: planner, suite, agent mode, thread count and the
-planner-step preset and overrides (where the files record them); a scenario may appear in one part only. The
+The parts must agree on everything that decides a score: planner, suite, map style, agent mode, thread count and
+the planner-step preset and overrides (where the files record them); a scenario may appear in one part only. The
 merged file lists the parts' scenarios in order, recomputes the per-type table, sums ``seconds`` and records the
 part files under ``meta.merged_from``; every reader of a results file reads it.
 """
@@ -14,7 +14,7 @@ from flowdrive_planner.world.simulation.score import type_rows
 
 __all__ = ["MERGE_KEYS", "merge_results"]
 
-MERGE_KEYS = ("planner", "suite", "reactive", "threads", "core", "core_set")  # meta that must agree
+MERGE_KEYS = ("planner", "suite", "map_style", "reactive", "threads", "core", "core_set")  # meta that must agree
 
 
 def merge_results(parts: Sequence[Mapping[str, Any]], names: Sequence[str]) -> Dict[str, Any]:

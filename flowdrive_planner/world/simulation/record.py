@@ -3,11 +3,12 @@ without simulating again.
 
 A record keeps what the simulation produced: the ego states, every agent's poses, velocities, sizes and valid
 flags, the light states, the chosen plan of every step and, where the planner returns them (FlowDrive*,
-PDM-Closed), every candidate with its score; plus the scenario's seed and type, so that the map and the log
-history are regenerated with :func:`~flowdrive_planner.world.synthetic.scenarios.generate_scenario` instead of
-stored, and the infractions of the score. Candidates are stored relative to the ego position of their step in
+PDM-Closed), every candidate with its score; plus the scenario's seed, type and map style, so that the map and
+the log history are regenerated with :func:`~flowdrive_planner.world.synthetic.scenarios.generate_scenario` instead
+of stored, and the infractions of the score. Candidates are stored relative to the ego position of their step in
 float16 (a few cm at 80 m: they are for pictures); everything else keeps its float64 values, so that
-:func:`replay_scene` gives the scene the planner saw.
+:func:`replay_scene` gives the scene the planner saw. Records written before map styles existed have no
+``map_style`` in their meta and are read as ``standard`` (the only style there was).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from flowdrive_planner.atomic_files import atomic_write_bytes
 from flowdrive_planner.scene import AgentTracks, Scene
 from flowdrive_planner.world.simulation.closed_loop import SimulationResult, scene_at
 from flowdrive_planner.world.simulation.failures import Infraction
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE
 from flowdrive_planner.world.synthetic.scenario import STEP_S, Scenario
 
 __all__ = [
@@ -45,7 +47,8 @@ class RunRecord:
     """One recorded scenario (``S`` simulated steps, ``N`` agents, ``n`` signalled lanes).
 
     Attributes:
-        token / scenario_type / seed: the scenario (``generate_scenario(seed, scenario_type)`` regenerates it).
+        token / scenario_type / seed / map_style: the scenario (``generate_scenario(seed, scenario_type,
+            map_style)`` regenerates it).
         planner / reactive: who drove and the agent mode.
         time_s: ``[S+1]`` times [s].
         ego: ``[S+1, 11]`` ego states (StateIndex order).
@@ -61,6 +64,7 @@ class RunRecord:
         candidate_scores: ``[S, K]`` candidate scores in [0, 1], NaN where unscored; None when never scored.
         infractions: the score's infractions (time order); empty when not scored.
         score: the scenario score; None when not scored.
+        map_style: the scenario's map style (``standard`` for records without one).
     """
 
     token: str
@@ -81,6 +85,7 @@ class RunRecord:
     candidate_scores: Optional[np.ndarray]
     infractions: Tuple[Infraction, ...] = ()
     score: Optional[float] = None
+    map_style: str = DEFAULT_MAP_STYLE
 
     @property
     def steps(self) -> int:
@@ -195,6 +200,7 @@ def record_from_result(
         candidate_scores=scores,
         infractions=tuple(infractions),
         score=None if score is None else float(score),
+        map_style=scenario.map_style,
     )
 
 
@@ -204,6 +210,7 @@ def _meta(record: RunRecord) -> Dict[str, object]:
         "token": record.token,
         "scenario_type": record.scenario_type,
         "seed": record.seed,
+        "map_style": record.map_style,
         "planner": record.planner,
         "reactive": record.reactive,
         "score": record.score,
@@ -293,11 +300,13 @@ def read_record(path: Union[str, Path]) -> RunRecord:
         candidate_scores=arrays.get("candidate_scores"),
         infractions=tuple(infractions),
         score=None if meta["score"] is None else float(meta["score"]),
+        map_style=str(meta.get("map_style", DEFAULT_MAP_STYLE)),
     )
 
 
 def replay_scene(record: RunRecord, scenario: Scenario, step: int) -> Scene:
-    """The scene the planner saw at ``step`` of ``record`` (``scenario`` regenerated from its seed and type).
+    """The scene the planner saw at ``step`` of ``record`` (``scenario`` regenerated from its seed, type and map
+    style).
 
     Raises:
         ValueError: ``scenario`` is not the recorded one (another token, or its log differs from the record: a

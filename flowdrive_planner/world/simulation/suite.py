@@ -1,10 +1,11 @@
 """Evaluation suites (``config/suite/*.yaml``) and the parallel suite runner with per-scenario and per-type
 tables.
 
-A suite lists scenario types and a seed offset; case ``k`` of type ``i`` is the scenario of seed
-``seed_offset + 1000 * i + k`` generated with that type. Cases run on ``workers`` processes of a local process pool
-or of Ray (``backend``, :mod:`flowdrive_planner.world.parallel`); results come back in case order, so tables depend
-on neither the backend nor the number of workers.
+A suite lists scenario types, a seed offset and optionally a map style (``map_style:``, default ``standard``;
+:mod:`~flowdrive_planner.world.synthetic.map_styles`); case ``k`` of type ``i`` is the scenario of seed
+``seed_offset + 1000 * i + k`` generated with that type in that style. Cases run on ``workers`` processes of a
+local process pool or of Ray (``backend``, :mod:`flowdrive_planner.world.parallel`); results come back in case
+order, so tables depend on neither the backend nor the number of workers.
 """
 
 from __future__ import annotations
@@ -28,12 +29,14 @@ from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
 from flowdrive_planner.world.simulation.record import record_from_result, record_path, write_record
 from flowdrive_planner.world.simulation.score import METRIC_NAMES, ScenarioScore, score_simulation, type_table
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE, resolve_map_style
 from flowdrive_planner.world.synthetic.scenarios import SCENARIO_TYPES, generate_scenario
 
 __all__ = [
     "QUICK_TYPES",
     "CaseTask",
     "SuiteCase",
+    "cases_map_style",
     "format_tables",
     "format_type_rows",
     "load_suite",
@@ -61,10 +64,11 @@ QUICK_TYPES: Tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class SuiteCase:
-    """One scenario of a suite: its seed and type."""
+    """One scenario of a suite: its seed, type and map style (a registered style name)."""
 
     seed: int
     scenario_type: str
+    map_style: str = DEFAULT_MAP_STYLE
 
 
 def suite_path(name: str) -> Path:
@@ -91,8 +95,12 @@ def load_suite(
     per_type: Optional[int] = None,
     only_types: Optional[Sequence[str]] = None,
 ) -> Tuple[List[SuiteCase], bool]:
-    """The cases of suite ``name`` and its reactive flag; optionally only the first ``per_type`` cases of each
-    type (``per_type >= 1``) and only the types in ``only_types`` (seeds unchanged)."""
+    """The cases of suite ``name`` (in its map style) and its reactive flag; optionally only the first
+    ``per_type`` cases of each type (``per_type >= 1``) and only the types in ``only_types`` (seeds unchanged).
+
+    Raises:
+        ValueError: an unknown scenario type or map style, or ``per_type`` below 1.
+    """
     if per_type is not None:
         check_int("load_suite.per_type", per_type, minimum=1)
     config = OmegaConf.load(suite_path(name))
@@ -103,13 +111,25 @@ def load_suite(
         raise ValueError(f"load_suite({name!r}).types: unknown scenario types {unknown}")
     count = int(config.scenarios_per_type) if per_type is None else min(int(per_type), int(config.scenarios_per_type))
     offset = int(config.seed_offset)
+    style = str(OmegaConf.select(config, "map_style", default=DEFAULT_MAP_STYLE))
+    try:
+        resolve_map_style(style)
+    except ValueError as error:
+        raise ValueError(f"load_suite({name!r}).{error}") from None
     cases = [
-        SuiteCase(offset + TYPE_SEED_STRIDE * i + k, t)
+        SuiteCase(offset + TYPE_SEED_STRIDE * i + k, t, style)
         for i, t in enumerate(types)
         for k in range(count)
         if only_types is None or t in only_types
     ]
     return cases, bool(OmegaConf.select(config, "simulation.reactive", default=False))
+
+
+def cases_map_style(cases: Sequence[SuiteCase]) -> str:
+    """The map style of ``cases`` for a results' meta: the one name they share (a suite has one style), or the
+    sorted names joined by ``","`` when they mix styles; ``standard`` for no case."""
+    names = sorted({case.map_style for case in cases})
+    return ",".join(names) if names else DEFAULT_MAP_STYLE
 
 
 CaseTask = Union[Tuple[SuiteCase, str, bool, Mapping[str, str]], Tuple[SuiteCase, str, bool, Mapping[str, str], str]]
@@ -122,7 +142,7 @@ def run_case(task: CaseTask) -> ScenarioScore:
     (:func:`~flowdrive_planner.world.simulation.record.write_record`, ``DIR/<token>.npz``)."""
     case, planner_name, reactive, options = task[:4]
     record_dir = task[4] if len(task) > 4 else None
-    scenario = generate_scenario(case.seed, case.scenario_type)
+    scenario = generate_scenario(case.seed, case.scenario_type, case.map_style)
     planner = make_planner(planner_name, scenario, options)
     result = run_scenario(scenario, planner, SimulationConfig(reactive=reactive, record_plans=record_dir is not None))
     score = score_simulation(result, scenario)

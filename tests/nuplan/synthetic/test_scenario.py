@@ -173,6 +173,10 @@ def test_builder_returns_the_suite_narrowed_by_the_filter() -> None:
     assert [s.token for s in builder.get_scenarios(own_log, None)] == [everything[0].token]  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="per_type"):
         SyntheticScenarioBuilder(per_type=0)
+    with pytest.raises(
+        ValueError, match=r"'synthetic-heldout' uses the \['tight'\] map style.*standard scenarios only"
+    ):
+        SyntheticScenarioBuilder(suite="synthetic-heldout").all_scenarios()
 
 
 def test_config_composes_and_builds_through_the_devkit_builders() -> None:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from flowdrive_planner.world.replay import record_scenario
 from flowdrive_planner.world.simulation.baselines import make_planner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario, scene_at
 from flowdrive_planner.world.simulation.failures import Infraction
@@ -99,3 +101,23 @@ def test_run_case_writes_the_record_from_the_worker(tmp_path: Path) -> None:
     record = read_record(tmp_path / "syn_0000000002.npz")
     assert record.steps == 150 and record.score == score.score and record.infractions == score.infractions
     assert run_case((case, "constant_velocity", False, {})) == score  # without a folder: the same score
+
+
+def test_a_record_keeps_the_map_style_and_old_records_read_as_standard(tmp_path: Path) -> None:
+    scenario = generate_scenario(4, "starting_left_turn", "tight")
+    result = run_scenario(
+        scenario, make_planner("constant_velocity", scenario), SimulationConfig(steps=2, record_plans=True)
+    )
+    path = write_record(record_path(tmp_path, scenario.token), record_from_result(result, scenario))
+    back = read_record(path)
+    assert (back.token, back.map_style) == ("syn_tight_0000000004", "tight")
+    regenerated = record_scenario(back)
+    assert regenerated.map_style == "tight" and regenerated.digest() == scenario.digest()
+    replay_scene(back, regenerated, 1)  # the regenerated scenario is the recorded one
+    with np.load(path) as data:  # a record written before map styles: no map_style in its meta
+        arrays = {name: data[name] for name in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["map_style"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **arrays)
+    assert read_record(tmp_path / "old.npz").map_style == "standard"
