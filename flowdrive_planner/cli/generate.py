@@ -31,6 +31,19 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--first-seed", type=int, default=0, help="seed of the first scenario (default 0)")
     parser.add_argument("--scenarios-per-shard", type=int, default=16, help="scenarios per shard (default 16)")
     parser.add_argument("--stride", type=float, default=1.0, help="spacing of planning instants [s] (default 1)")
+    parser.add_argument(
+        "--map-styles",
+        default="standard",
+        metavar="NAME[,NAME...]",
+        help="map styles of the scenarios (default standard: the data as before map styles); with several, each "
+        "seed's style is drawn from its own random stream (deterministic). The held-out style tight is refused "
+        "unless --allow-held-out",
+    )
+    parser.add_argument(
+        "--allow-held-out",
+        action="store_true",
+        help="accept a held-out map style (evaluation only, the synthetic-heldout suite) in --map-styles",
+    )
     add_backend_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=_generate)
@@ -41,6 +54,7 @@ def _generate(args: argparse.Namespace) -> int:
 
     from flowdrive_planner.world.simulation.suite import suite_path
     from flowdrive_planner.world.synthetic.export import ExportConfig, export_dataset, read_index
+    from flowdrive_planner.world.synthetic.map_styles import check_training_map_styles
 
     check_backend_arguments(args)
     check_positive_options(args, "--num-scenarios", "--scenarios-per-shard")
@@ -50,7 +64,14 @@ def _generate(args: argparse.Namespace) -> int:
             f"--first-seed/--num-scenarios: training seeds must lie in [0, {offset}) (the synthetic-val suite starts "
             f"there), got [{args.first_seed}, {args.first_seed + args.num_scenarios})"
         )
+    styles = tuple(name.strip() for name in args.map_styles.split(",") if name.strip())
+    try:
+        check_training_map_styles(styles, args.allow_held_out)
+    except ValueError as error:
+        raise ValueError(f"--map-styles: {error}") from None
     config = ExportConfig(
+        map_styles=styles,
+        allow_held_out=args.allow_held_out,
         num_scenarios=args.num_scenarios,
         first_seed=args.first_seed,
         scenarios_per_shard=args.scenarios_per_shard,

@@ -14,6 +14,8 @@ __all__ = ["register"]
 
 def register(subparsers: Any) -> None:
     """Register ``flowdrive render``."""
+    from flowdrive_planner.world.synthetic.map_styles import map_style_names
+
     parser = subparsers.add_parser(
         "render",
         help="top-down PNG of a synthetic scenario (lanes, lights, agents, ego, plan)",
@@ -25,6 +27,12 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     parser.add_argument("--type", dest="scenario_type", default=None, help="scenario type (default: drawn)")
+    parser.add_argument(
+        "--map-style",
+        default="standard",
+        metavar="NAME",
+        help="map style of the scenario: " + " | ".join(map_style_names()) + " (default standard)",
+    )
     parser.add_argument("--time", type=float, default=0.0, help="scenario time [s] in [0, 14.9] (default 0)")
     parser.add_argument("--planner", default=None, help="simulate this planner up to --time and draw its plan")
     parser.add_argument("--reactive", action="store_true", help="IDM agents when simulating")
@@ -48,9 +56,11 @@ def _render(args: argparse.Namespace) -> int:
         raise ValueError("--token needs --record DIR")
     if not 0.0 <= args.time < 15.0:
         raise ValueError(f"--time: expected a scenario time in [0, 15) s, got {args.time}")
-    scenario = generate_scenario(args.seed, args.scenario_type)
+    scenario = generate_scenario(args.seed, args.scenario_type, args.map_style)
     step = round(args.time / 0.1)
     title = f"{scenario.scenario_type} seed {args.seed}"
+    if scenario.map_style != "standard":
+        title += f" ({scenario.map_style} map style)"
     if args.planner is None:
         index = scenario.start_index + step
         scene = scenario.scene_at(index)
@@ -82,6 +92,8 @@ def _render_record(args: argparse.Namespace) -> int:
 
     if args.planner is not None:
         raise ValueError("--planner: a recorded run has its planner; give --record or --planner, not both")
+    if args.map_style != "standard":
+        raise ValueError("--map-style: a recorded run has its map style; give --record or --map-style, not both")
     record = load_record(args.record, args.token)
     step = record.step_of(args.time)
     figure = draw_record_frame(record, record_scenario(record), step, radius=args.radius)

@@ -105,3 +105,27 @@ def test_count_options_below_one_are_refused(tmp_path: Path, value: str) -> None
         with pytest.raises(SystemExit, match=f"flowdrive {command[0]}: {option} expected an integer >= 1, got {value}"):
             args.func(args)
     assert not list(tmp_path.iterdir())
+
+
+def test_generate_refuses_the_held_out_map_style_unless_allowed(tmp_path: Path) -> None:
+    command = ["generate", "--output", str(tmp_path), "--num-scenarios", "1", "--stride", "11", "--no-progress"]
+    args = _parse([*command, "--map-styles", "standard,tight"])
+    with pytest.raises(ValueError, match=r"--map-styles: .*\['tight'\] is the held-out .*--allow-held-out"):
+        args.func(args)
+    args = _parse([*command, "--map-styles", "wide,curvy"])
+    with pytest.raises(ValueError, match=r"--map-styles: map_style: expected one of \['standard', 'wide', 'tight'\]"):
+        args.func(args)
+    assert not list(tmp_path.iterdir())  # refused before writing anything
+    args = _parse([*command, "--map-styles", "tight", "--allow-held-out"])
+    assert args.func(args) == 0
+    assert json.loads((tmp_path / "index.json").read_text())["map_styles"] == ["tight"]
+    assert _parse(command).map_styles == "standard"
+
+
+def test_render_draws_a_scenario_of_a_map_style(tmp_path: Path) -> None:
+    args = _parse(["render", "--seed", "1", "--type", "changing_lane", "--map-style", "tight"])
+    args.output = tmp_path / "tight.png"
+    assert args.func(args) == 0 and args.output.stat().st_size > 10_000
+    args = _parse(["render", "--record", str(tmp_path), "--map-style", "tight"])
+    with pytest.raises(ValueError, match="--map-style: a recorded run has its map style"):
+        args.func(args)

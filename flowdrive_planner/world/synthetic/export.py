@@ -7,6 +7,9 @@ neither the backend nor the number of workers. Archives are written with fixed z
 same settings give byte-identical files. Every file is written atomically (no temporary file is left behind by an
 error; those of a killed run are removed by the next export into the folder). An output folder that is not empty
 is refused unless ``overwrite``, which deletes its old ``index.json`` and shards first.
+Each scenario's map style is drawn per seed from ``map_styles`` (:func:`~.map_styles.draw_map_style`; with the
+default, ``standard`` alone, nothing is drawn and the data are those made before map styles existed); held-out
+styles are refused unless ``allow_held_out``.
 Other writers of this format (the DAgger rollouts) use the same pieces:
 :func:`append_sample`, :func:`stack_samples`, :func:`write_npz`, :func:`shard_entry` and :func:`write_index`.
 :func:`combine_exports` makes one export of several (an index over their shards, nothing copied).
@@ -35,6 +38,7 @@ from flowdrive_planner.geometry import global_to_local_poses
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.validation import check_fields, check_int, check_positive
 from flowdrive_planner.world.parallel import Backend, map_tasks
+from flowdrive_planner.world.synthetic.map_styles import DEFAULT_MAP_STYLE, check_training_map_styles, draw_map_style
 from flowdrive_planner.world.synthetic.scenario import Scenario
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
@@ -78,6 +82,9 @@ class ExportConfig:
         features: the feature settings.
         backend: ``"pool"`` (a local process pool) or ``"ray"`` (Ray tasks; the ``ray`` extra).
         ray_address: the Ray cluster to connect to (None: an initialized or a new local Ray).
+        map_styles: the map styles of the scenarios (registered names; with several, each seed's style is drawn
+            from its own stream, :func:`~flowdrive_planner.world.synthetic.map_styles.draw_map_style`).
+        allow_held_out: accept a held-out (evaluation-only) style in ``map_styles``.
     """
 
     num_scenarios: int
@@ -90,10 +97,13 @@ class ExportConfig:
     features: FeatureConfig = field(default_factory=FeatureConfig)
     backend: Backend = "pool"
     ray_address: Optional[str] = None
+    map_styles: Tuple[str, ...] = (DEFAULT_MAP_STYLE,)
+    allow_held_out: bool = False
 
     def __post_init__(self) -> None:
         check_types(self)
         check_fields(self, check_int, ("num_scenarios", "scenarios_per_shard", "workers"), minimum=1)
+        check_training_map_styles(self.map_styles, self.allow_held_out)
         check_positive("ExportConfig.instant_stride_s", self.instant_stride_s)
         if not 0.0 <= self.first_instant_s <= self.last_instant_s <= 11.0:
             raise ValueError(
@@ -195,7 +205,8 @@ def _shard(task: Tuple[int, int, ExportConfig]) -> Tuple[Dict[str, np.ndarray], 
     first, count, config = task
     columns: Dict[str, List[np.ndarray]] = {}
     for seed in range(first, first + count):
-        for key, values in scenario_samples(generate_scenario(seed), config).items():
+        scenario = generate_scenario(seed, None, draw_map_style(seed, config.map_styles))
+        for key, values in scenario_samples(scenario, config).items():
             columns.setdefault(key, []).extend(values)
     return stack_samples(columns), count
 
@@ -269,6 +280,7 @@ def export_dataset(output: Path, config: ExportConfig, progress: bool = True, ov
             "stride_s": config.instant_stride_s,
         },
         "feature_config": asdict(config.features),
+        "map_styles": list(config.map_styles),
     }
     path = write_index(output, shards, type_counts, header)
     samples = sum(int(s["num_samples"]) for s in shards)  # type: ignore[call-overload]

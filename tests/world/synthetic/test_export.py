@@ -17,6 +17,7 @@ from flowdrive_planner.world.synthetic.export import (
     read_index,
     sample_features,
 )
+from flowdrive_planner.world.synthetic.map_styles import draw_map_style
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
 
@@ -69,3 +70,20 @@ def test_export_refuses_a_folder_that_is_not_empty_unless_overwrite(tmp_path: Pa
     index = read_index(tmp_path)
     assert index["num_scenarios"] == 1 and index["first_seed"] == 7 and len(index["shards"]) == 1  # type: ignore[arg-type]
     assert load_shard(tmp_path / "shard_00000.npz")["token"].tolist() == [generate_scenario(7).token] * 3
+
+
+def test_export_draws_each_seeds_map_style_and_refuses_the_held_out_one(tmp_path: Path) -> None:
+    styles = ("standard", "wide")
+    config = ExportConfig(num_scenarios=2, first_seed=10, instant_stride_s=11.0, map_styles=styles)
+    index = read_index(export_dataset(tmp_path, config, progress=False))
+    assert index["map_styles"] == ["standard", "wide"]
+    tokens = load_shard(tmp_path / "shard_00000.npz")["token"].tolist()
+    drawn = [draw_map_style(seed, styles) for seed in (10, 11)]
+    assert drawn == ["wide", "standard"] and tokens == ["syn_wide_0000000010"] * 2 + ["syn_0000000011"] * 2
+    assert generate_scenario(10, None, "wide").token == tokens[0]
+    assert ExportConfig(num_scenarios=1).map_styles == ("standard",)  # the default: the data as before styles
+    with pytest.raises(ValueError, match=r"\['tight'\] is the held-out map style family"):
+        ExportConfig(num_scenarios=1, map_styles=("standard", "tight"))
+    assert ExportConfig(num_scenarios=1, map_styles=("tight",), allow_held_out=True).map_styles == ("tight",)
+    with pytest.raises(ValueError, match="map_style: expected one of"):
+        ExportConfig(num_scenarios=1, map_styles=("curvy",))
