@@ -78,6 +78,9 @@ forecast:
   dt: ${..dt_s}                       # [s] = the top-level dt_s
   centerline_fallback_m: 100.0        # [m] straight centreline ahead of ego when there is no route
   drivable_radius_m: null             # [m] lanes this near the ego box centre are drivable (null: map_radius_m)
+  decelerating_agents: false          # braking agents keep their deceleration until they stop (PDM: constant velocity)
+  deceleration_window_s: 0.5          # [s] history span the deceleration is measured over
+  min_deceleration_mps2: 0.3          # [m/s^2] slower decelerations count as constant velocity
 tracker:                              # LQR + kinematic bicycle (PDM's parameters)
   q_longitudinal: 10.0                # velocity error weight
   r_longitudinal: 1.0                 # acceleration weight

@@ -25,3 +25,4 @@ scorer:
   emergency_brake_max_speed_mps: 5.0
 forecast:
   drivable_radius_m: null
+  decelerating_agents: false

@@ -4,7 +4,10 @@ Forecast (PDM with the FlowDrive velocity fix): agents not observed in the curre
 included) and objects farther than ``map_radius_m`` from the ego box centre are dropped, then the nearest 50
 vehicles, 25 pedestrians, 10 bicycles and 50 static objects are kept. Agents translate without rotating along their
 velocity vector when faster than 0.5 m/s, otherwise along their heading (flipped when moving backwards) at their
-speed; footprints are evaluated every ``hold_steps`` steps and held in between. Map: the lanes and connectors within
+speed; footprints are evaluated every ``hold_steps`` steps and held in between. With ``decelerating_agents`` an
+agent whose speed fell by more than ``min_deceleration_mps2`` over the last ``deceleration_window_s`` (history
+frames ``dt`` apart) keeps that deceleration along its forecast direction until it stops, instead of keeping its
+speed: a braking lead is not forecast to drive away. Map: the lanes and connectors within
 ``drivable_radius_m`` (default: ``map_radius_m``) of the ego box centre form the drivable area (route flags and
 speed limits per lane), lane connectors stand in for intersections, and red lights on route connectors become
 red-light polygons.
@@ -22,7 +25,7 @@ from shapely.geometry import Polygon
 from flowdrive_planner.boxes import box_corners
 from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.geometry import wrap_angle
-from flowdrive_planner.scene import AgentType, Scene, StaticObjectType, TrafficLightStatus
+from flowdrive_planner.scene import AgentTracks, AgentType, Scene, StaticObjectType, TrafficLightStatus
 from flowdrive_planner.scoring.centerline import route_centerline, route_lanes
 from flowdrive_planner.scoring.collisions import box_polygons
 from flowdrive_planner.scoring.context import DrivableArea, ObstacleForecast, RedLights, ScoringContext
@@ -49,12 +52,16 @@ class ForecastConfig:
     dt: float = 0.1  # [s]
     centerline_fallback_m: float = 100.0  # [m] straight centreline ahead of ego when there is no route
     drivable_radius_m: Optional[float] = None  # [m] lanes this near the ego box centre are drivable; None: map radius
+    decelerating_agents: bool = False  # braking agents keep braking until they stop (PDM: constant velocity)
+    deceleration_window_s: float = 0.5  # [s] history span the deceleration is measured over
+    min_deceleration_mps2: float = 0.3  # [m/s^2] slower decelerations count as constant velocity
 
     def __post_init__(self) -> None:
         check_types(self)
         check_fields(self, check_int, ("num_steps", "hold_steps"), minimum=1)
         check_fields(self, check_int, ("max_vehicles", "max_pedestrians", "max_bicycles", "max_static"), minimum=0)
-        check_fields(self, check_positive, ("map_radius_m", "dt", "centerline_fallback_m"))
+        check_fields(self, check_positive, ("map_radius_m", "dt", "centerline_fallback_m", "deceleration_window_s"))
+        check_fields(self, check_non_negative, ("min_deceleration_mps2",))
         check_fields(self, check_non_negative, ("velocity_direction_min_speed_mps", "stopped_speed_mps"))
         if self.drivable_radius_m is not None:
             check_fields(self, check_positive, ("drivable_radius_m",))
@@ -90,6 +97,25 @@ def _forecast_velocity(headings: np.ndarray, velocities: np.ndarray, min_speed: 
     return np.where((speed > min_speed)[:, None], velocities, along_heading)
 
 
+def _decelerations(agents: AgentTracks, kept: np.ndarray, config: ForecastConfig) -> np.ndarray:
+    """``[len(kept)]`` deceleration [m/s^2] (>= 0) of the kept agents over the last ``deceleration_window_s``:
+    the fall of their speed, or 0 without a valid frame that far back or below ``min_deceleration_mps2``."""
+    frames = max(1, round(config.deceleration_window_s / config.dt))
+    if agents.num_frames <= frames or kept.size == 0:
+        return np.zeros(kept.size)
+    speeds = np.hypot(agents.velocities[kept, :, 0], agents.velocities[kept, :, 1])  # [k, H]
+    fall = (speeds[:, -1 - frames] - speeds[:, -1]) / (frames * config.dt)
+    usable = agents.valid[kept, -1 - frames] & (fall > config.min_deceleration_mps2)
+    return np.where(usable, fall, 0.0)
+
+
+def _braking_distance(speed: np.ndarray, deceleration: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """``[S, M]`` distance [m] at ``times [S]`` from ``speed [M]`` braking at ``deceleration [M]`` (> 0) to a stop."""
+    stop = speed / deceleration  # [M] [s]
+    clipped = np.minimum(times[:, None], stop[None])
+    return speed[None] * clipped - 0.5 * deceleration[None] * clipped**2
+
+
 def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) -> ObstacleForecast:
     """Forecast footprints of the kept agents (then static objects) over ``config.num_steps`` steps."""
     ego_center = ego_box_coords(ego_state_array(scene), scene.ego.vehicle)[4]
@@ -98,6 +124,7 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
     types: List[str] = []
     corners_now: List[np.ndarray] = []
     velocities: List[np.ndarray] = []
+    decelerations: List[np.ndarray] = []
     agent_flags: List[np.ndarray] = []
     stopped_flags: List[np.ndarray] = []
     if len(agents) and agents.num_frames:  # agents without frames were never observed: nothing to forecast
@@ -118,6 +145,9 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
             velocities.append(
                 _forecast_velocity(poses[kept, 2], speeds_now[kept], config.velocity_direction_min_speed_mps)
             )
+            decelerations.append(
+                _decelerations(agents, kept, config) if config.decelerating_agents else np.zeros(kept.size)
+            )
             agent_flags.append(np.ones(kept.size, bool))
             stopped_flags.append(np.hypot(speeds_now[kept, 0], speeds_now[kept, 1]) <= config.stopped_speed_mps)
     if len(statics):
@@ -127,6 +157,7 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
         types += [StaticObjectType(int(kind)).name for kind in statics.types[kept]]
         corners_now.append(box_corners(statics.poses[kept, :2], statics.poses[kept, 2], statics.sizes[kept]))
         velocities.append(np.zeros((kept.size, 2)))
+        decelerations.append(np.zeros(kept.size))
         agent_flags.append(np.zeros(kept.size, bool))
         stopped_flags.append(np.ones(kept.size, bool))
     if not tokens:
@@ -135,6 +166,12 @@ def forecast_obstacles(scene: Scene, config: ForecastConfig = ForecastConfig()) 
     velocity = np.concatenate(velocities)
     held = (np.arange(config.num_steps) // config.hold_steps) * config.hold_steps * config.dt  # [S] [s]
     corners = base[None] + held[:, None, None, None] * velocity[None, :, None, :]
+    braking = (np.concatenate(decelerations) > 0.0) & (np.hypot(velocity[:, 0], velocity[:, 1]) > 0.0)  # [M]
+    if np.any(braking):
+        speed = np.hypot(velocity[braking, 0], velocity[braking, 1])  # [b] > 0
+        direction = velocity[braking] / speed[:, None]  # [b, 2]
+        distance = _braking_distance(speed, np.concatenate(decelerations)[braking], held)  # [S, b]
+        corners[:, braking] = base[None, braking] + distance[..., None, None] * direction[None, :, None, :]
     return ObstacleForecast(
         tuple(tokens), corners, np.concatenate(agent_flags), np.concatenate(stopped_flags), tuple(types)
     )
