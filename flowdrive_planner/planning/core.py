@@ -15,10 +15,8 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
 With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
 
-With ``route_copies.num_copies`` > 0, that many sampled candidates are also offered driven along the route
-centreline at their own distance profile, after the sampled ones (``planning/route_copies.py``). With
-``brake_candidate`` the brake plan of the fallback (``fallback.deceleration_mps2`` along the route / lane) is
-scored as the last candidate, so stopping is on offer when every sampled candidate collides or leaves the road.
+With ``route_copies`` or ``brake_candidate`` on, rule-based candidates (route-following copies of samples, the
+brake plan) are scored after the sampled ones (``planning/rule_candidates.py``).
 
 With ``budget.step_budget_s`` set, a :class:`~flowdrive_planner.planning.budget.BudgetGuard` is fed each step's
 total time and a step over its share of the budget makes the next steps sample fewer candidates or Euler steps
@@ -43,7 +41,7 @@ import torch
 from flowdrive_planner.config_mapping import check_types, from_mapping
 from flowdrive_planner.features import FlowDriveFeatures, build_features
 from flowdrive_planner.features.normalize import StateNormalizer
-from flowdrive_planner.geometry import global_to_local_poses, local_to_global_poses
+from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model.loading import load_network
 from flowdrive_planner.planning.budget import BudgetConfig, BudgetGuard, degraded_sampling
 from flowdrive_planner.planning.candidates import (
@@ -57,7 +55,8 @@ from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_lim
 from flowdrive_planner.planning.plan import Plan
 from flowdrive_planner.planning.postprocess import PostprocessConfig, Postprocessor
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
-from flowdrive_planner.planning.route_copies import RouteCopyConfig, route_copies
+from flowdrive_planner.planning.route_copies import RouteCopyConfig
+from flowdrive_planner.planning.rule_candidates import with_rule_candidates
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.scene import Lane, Scene
 from flowdrive_planner.scoring import ForecastConfig, RouteCenterline, ScorerConfig, TrackerConfig, route_centerline
@@ -319,12 +318,16 @@ class FlowDriveCore:
             if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
                 raise _PlanningError("non-finite or misshapen candidates after post-processing")
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
-            if scored and config.route_copies.enabled:
-                centerline = None if progress.route is None else progress.route.points
-                copies = route_copies(candidates, centerline, scene.ego.pose, scene.ego.speed, config.route_copies)
-                candidates = np.concatenate([candidates, copies])  # [K + N, T, 3], the copies last
-            if scored and config.brake_candidate:
-                candidates = np.concatenate([candidates, self._brake_candidate(scene, progress)[None]])
+            if scored:
+                candidates = with_rule_candidates(
+                    candidates,
+                    scene,
+                    progress.route,
+                    progress.lane,
+                    config.route_copies,
+                    config.fallback if config.brake_candidate else None,
+                    self.times_s,
+                )  # [K + N (+ 1), T, 3]: the sampled ones first
             if scored and config.keep_previous_plan and self.previous is not None:
                 now = float(scene.ego.time_s[-1])
                 kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
@@ -341,13 +344,6 @@ class FlowDriveCore:
                 progress.timings_ms[f"score.{name}"] = value
         with timer("select"):
             return self._select(scene, candidates, outcome, progress)
-
-    def _brake_candidate(self, scene: Scene, progress: _Progress) -> np.ndarray:
-        """The fallback brake plan in the ego frame ``[T, 3]`` (poses after the current one)."""
-        ego_pose = np.asarray(scene.ego.pose, dtype=np.float64)
-        path = brake_path(progress.route, progress.lane)
-        poses = brake_plan(self.config.fallback, self.times_s, ego_pose, scene.ego.speed, path)  # [T + 1, 3] global
-        return global_to_local_poses(poses[1:], ego_pose)
 
     def _select(
         self, scene: Scene, candidates: np.ndarray, outcome: Optional[ScoringOutcome], progress: _Progress
