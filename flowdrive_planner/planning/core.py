@@ -58,6 +58,7 @@ from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candida
 from flowdrive_planner.planning.route_copies import RouteCopyConfig
 from flowdrive_planner.planning.rule_candidates import with_rule_candidates
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
+from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Lane, Scene
 from flowdrive_planner.scoring import ForecastConfig, RouteCenterline, ScorerConfig, TrackerConfig, route_centerline
 from flowdrive_planner.validation import check_fields, check_int, check_positive
@@ -139,25 +140,6 @@ class _Progress:
     outcome: Optional[ScoringOutcome] = None
     timings_ms: Dict[str, float] = field(default_factory=dict)
     budget_level: int = 0
-
-
-class _Timer:
-    """``with timer("name"): ...`` adds the block's wall time [ms] to ``timings[name]``."""
-
-    def __init__(self, timings: Dict[str, float]) -> None:
-        self.timings = timings
-        self.name = ""
-        self.start = 0.0
-
-    def __call__(self, name: str) -> _Timer:
-        self.name = name
-        return self
-
-    def __enter__(self) -> None:
-        self.start = time.perf_counter()
-
-    def __exit__(self, *exc: object) -> None:
-        self.timings[self.name] = self.timings.get(self.name, 0.0) + (time.perf_counter() - self.start) * 1e3
 
 
 def _network_device(net: Any) -> torch.device:
@@ -279,7 +261,7 @@ class FlowDriveCore:
 
     def _plan(self, scene: Scene, generator: Optional[torch.Generator], progress: _Progress) -> Plan:
         config = self.config
-        timer = _Timer(progress.timings_ms)
+        timer = StageTimer(progress.timings_ms)
         with timer("route"):
             progress.route = route_centerline(scene)
             progress.lane = current_lane(scene, progress.route)

@@ -34,6 +34,7 @@ from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.planning.fallback import FallbackConfig, brake_plan
 from flowdrive_planner.planning.idm_proposals import IDMProposalConfig, IDMProposals, LeaderObstacles
 from flowdrive_planner.planning.proposal_path import ProposalPath
+from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Scene
 from flowdrive_planner.scoring import (
     ForecastConfig,
@@ -133,17 +134,6 @@ def _leader_obstacles(scene: Scene, context: ScoringContext, ignored_red: Set[st
     return LeaderObstacles(obstacles.corners, speeds, headings, active, polygons)
 
 
-class _PdmStepTimer:
-    def __init__(self, timings: Dict[str, float], name: str) -> None:
-        self.timings, self.name, self.start = timings, name, 0.0
-
-    def __enter__(self) -> None:
-        self.start = time.perf_counter()
-
-    def __exit__(self, *exc: object) -> None:
-        self.timings[self.name] = (time.perf_counter() - self.start) * 1e3
-
-
 class PdmClosedCore:
     """The PDM-Closed step (module docstring); keeps the centreline, the touched obstacles and the red lights ego
     has entered across calls: call :meth:`reset` before a new scenario."""
@@ -188,14 +178,15 @@ class PdmClosedCore:
 
     def _plan(self, scene: Scene, timings: Dict[str, float]) -> PdmClosedPlan:
         config = self.config
-        with _PdmStepTimer(timings, "centerline"):
+        timer = StageTimer(timings)
+        with timer("centerline"):
             if self.path is None:
                 route = route_centerline(scene)
                 if route is None:
                     raise ValueError(f"no route lane: none of {len(scene.route_roadblock_ids)} roadblocks in the map")
                 self.path = ProposalPath.from_points(route.points)
         path = self.path
-        with _PdmStepTimer(timings, "context"):
+        with timer("context"):
             context, self.collided = build_scoring_context(scene, config.forecast, path.points, self.collided)
             footprint = Polygon(ego_box_coords(context.ego_state, context.vehicle)[:4])
             red = context.red_lights
@@ -204,7 +195,7 @@ class PdmClosedCore:
             }
             lane_id = starting_lane(scene)
             limit = None if lane_id is None else scene.map.lane(lane_id).speed_limit_mps
-        with _PdmStepTimer(timings, "proposals"):
+        with timer("proposals"):
             ego_state = context.ego_state
             generator = IDMProposals(
                 path,
@@ -216,11 +207,11 @@ class PdmClosedCore:
                 config.proposals,
             )
             proposals = generator.proposals()
-        with _PdmStepTimer(timings, "track"):
+        with timer("track"):
             states = simulate(proposals, ego_state, context.vehicle, context.dt, config.tracker)
-        with _PdmStepTimer(timings, "score"):
+        with timer("score"):
             result = score_candidates(states, context, config.scorer)
-        with _PdmStepTimer(timings, "select"):
+        with timer("select"):
             best = int(result.best_index)
             if result.emergency_brake:
                 LOG.debug("PDM-Closed emergency brake: the best proposal collides at fault within the brake horizon")
