@@ -12,6 +12,21 @@ require_route: true                   # no route lane in the map view -> brake p
 map_check_radius_m: 50.0              # [m]
 keep_previous_plan: false             # offer the last returned plan, re-timed to now, as candidate 0 (scored modes)
 brake_candidate: false                # also score the fallback brake plan, as the last candidate (scored modes)
+idm_candidates:                       # PDM-Closed's IDM proposals scored beside the samples (planning/idm_candidates.py)
+  enabled: false                      # append them after the sampled candidates and the route copies
+  proposals:                          # as planning.IDMProposalConfig (PDM-Closed's values)
+    speed_limit_fractions: [0.2, 0.4, 0.6, 0.8, 1.0]  # [-] target speeds / the current lane's speed limit
+    fallback_speed_limit_mps: 15.0    # [m/s] where the lane has no limit
+    lateral_offsets_m: [0.0, -1.0, 1.0]  # [m] offsets of the route centreline (+ = left); K = 5 x 3 = 15
+    min_gap_m: 1.0                    # [m] IDM s0
+    headway_s: 1.5                    # [s] IDM T
+    accel_max_mps2: 1.5               # [m/s^2]
+    decel_max_mps2: 3.0               # [m/s^2]
+    accel_exponent: 10                # IDM delta
+    proposal_steps: ${...horizon_steps}  # [steps] = the top-level horizon_steps
+    trajectory_steps: ${...horizon_steps}  # [steps] not used by the core (>= proposal_steps)
+    dt_s: ${...dt_s}                  # [s] = the top-level dt_s
+    leader_refresh_steps: 2           # [steps] the leader is recomputed every this many steps
 route_copies:                         # sampled speed profiles driven along the route centreline (planning/route_copies.py)
   num_copies: 0                       # copies added after the sampled candidates (0: off), spread over the distance rank
   blend_time_s: 2.0                   # [s] ego's lateral offset and heading error vanish over the distance of this time

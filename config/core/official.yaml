@@ -7,6 +7,8 @@ defaults:
   - _self_
 keep_previous_plan: false
 brake_candidate: false
+idm_candidates:
+  enabled: false
 route_copies:
   num_copies: 0
 sampling:                             # schedule stays the default's (uniform; imported official weights want official)

@@ -15,8 +15,9 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
 With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
 
-With ``route_copies`` or ``brake_candidate`` on, rule-based candidates (route-following copies of samples, the
-brake plan) are scored after the sampled ones (``planning/rule_candidates.py``).
+With ``route_copies``, ``idm_candidates`` or ``brake_candidate`` on, rule-based candidates (route-following copies of
+samples, PDM-Closed's IDM proposals, the brake plan) are scored after the sampled ones
+(``planning/rule_candidates.py``).
 
 With ``budget.step_budget_s`` set, a :class:`~flowdrive_planner.planning.budget.BudgetGuard` is fed each step's
 total time and a step over its share of the budget makes the next steps sample fewer candidates or Euler steps
@@ -33,35 +34,28 @@ import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, FrozenSet, Literal, Mapping, Optional, Protocol, Tuple, Union
+from typing import Any, Callable, Dict, FrozenSet, Literal, Optional, Protocol, Tuple, Union
 
 import numpy as np
 import torch
 
-from flowdrive_planner.config_mapping import check_types, from_mapping
 from flowdrive_planner.features import FlowDriveFeatures, build_features
 from flowdrive_planner.features.normalize import StateNormalizer
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model.loading import load_network
-from flowdrive_planner.planning.budget import BudgetConfig, BudgetGuard, degraded_sampling
-from flowdrive_planner.planning.candidates import (
-    FlowSampler,
-    PlannerMode,
-    SamplingConfig,
-    decode_candidates,
-)
-from flowdrive_planner.planning.fallback import FallbackConfig, brake_plan
+from flowdrive_planner.planning.budget import BudgetGuard, degraded_sampling
+from flowdrive_planner.planning.candidates import FlowSampler, decode_candidates
+from flowdrive_planner.planning.core_config import CoreConfig
+from flowdrive_planner.planning.fallback import brake_plan
 from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_limit_at_ego
 from flowdrive_planner.planning.plan import Plan
-from flowdrive_planner.planning.postprocess import PostprocessConfig, Postprocessor
+from flowdrive_planner.planning.postprocess import Postprocessor
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
-from flowdrive_planner.planning.route_copies import RouteCopyConfig
-from flowdrive_planner.planning.rule_candidates import with_rule_candidates
+from flowdrive_planner.planning.rule_candidates import RuleCandidates, with_rule_candidates
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Lane, Scene
-from flowdrive_planner.scoring import ForecastConfig, RouteCenterline, ScorerConfig, TrackerConfig, route_centerline
-from flowdrive_planner.validation import check_fields, check_int, check_positive
+from flowdrive_planner.scoring import RouteCenterline, route_centerline
 
 __all__ = ["CoreConfig", "FlowDriveCore", "FlowNetwork"]
 
@@ -84,45 +78,6 @@ class FlowNetwork(Protocol):
     def velocity(self, x_t: torch.Tensor, t: torch.Tensor, context: Any) -> torch.Tensor:
         """Flow velocity ``[N, T, 4]``."""
         ...
-
-
-@dataclass(frozen=True)
-class CoreConfig:
-    """Planner-step settings, one YAML node with the components' nodes nested (units in the comments)."""
-
-    mode: PlannerMode = "flowdrive_star"  # "flowdrive" (1 sample, no guidance) | "flowdrive_star" (K guided candidates)
-    horizon_steps: int = 40  # T poses after the current one (the network's horizon)
-    dt_s: float = 0.1  # [s] between poses (postprocess.dt_s and forecast.dt must equal it; the YAML interpolates)
-    default_speed_limit_mps: float = 15.0  # [m/s] post-processing limit where the lane under ego has none
-    score_single_candidate: bool = False  # FlowDrive mode: also score its sample (enables the emergency brake)
-    require_map: bool = True  # no lane within map_check_radius_m of ego: brake plan
-    require_route: bool = True  # no route lane in the map view: brake plan
-    map_check_radius_m: float = 50.0  # [m]
-    keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
-    route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
-    brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
-    sampling: SamplingConfig = field(default_factory=SamplingConfig)
-    postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
-    scorer: ScorerConfig = field(default_factory=ScorerConfig)
-    forecast: ForecastConfig = field(default_factory=ForecastConfig)
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    fallback: FallbackConfig = field(default_factory=FallbackConfig)
-    budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)
-
-    def __post_init__(self) -> None:
-        check_types(self)
-        check_int("CoreConfig.horizon_steps", self.horizon_steps, minimum=3)
-        check_fields(self, check_positive, ("dt_s", "default_speed_limit_mps", "map_check_radius_m"))
-        if abs(self.postprocess.dt_s - self.dt_s) > 1e-12 or abs(self.forecast.dt - self.dt_s) > 1e-12:
-            raise ValueError(
-                f"CoreConfig.dt_s: expected postprocess.dt_s and forecast.dt equal to {self.dt_s}, got "
-                f"{self.postprocess.dt_s} and {self.forecast.dt}"
-            )
-
-    @classmethod
-    def from_dict(cls, values: Mapping[str, Any]) -> CoreConfig:
-        """Build from a plain mapping (a YAML node; nested mappings for the components); unknown keys fail."""
-        return from_mapping(cls, values)
 
 
 class _PlanningError(Exception):
@@ -198,6 +153,12 @@ class FlowDriveCore:
         self.collided: FrozenSet[str] = frozenset()
         self.previous: Optional[DrivenPlan] = None  # the last returned plan (kept with keep_previous_plan)
         self.budget = BudgetGuard(self.config.budget)
+        self.rules = RuleCandidates(
+            self.config.route_copies,
+            self.config.idm_candidates,
+            self.config.forecast,
+            self.config.fallback if self.config.brake_candidate else None,
+        )
         self._degraded_samplers: Tuple[Sampler, ...] = ()
         if self.config.budget.enabled:
             base = self.sampler
@@ -302,14 +263,8 @@ class FlowDriveCore:
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
             if scored:
                 candidates = with_rule_candidates(
-                    candidates,
-                    scene,
-                    progress.route,
-                    progress.lane,
-                    config.route_copies,
-                    config.fallback if config.brake_candidate else None,
-                    self.times_s,
-                )  # [K + N (+ 1), T, 3]: the sampled ones first
+                    candidates, scene, progress.route, progress.lane, self.rules, self.times_s, self.collided
+                )  # [K + N, T, 3]: the sampled ones first
             if scored and config.keep_previous_plan and self.previous is not None:
                 now = float(scene.ego.time_s[-1])
                 kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)

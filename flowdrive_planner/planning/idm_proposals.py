@@ -21,7 +21,7 @@ length). Poses are the path poses at the progress.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple
+from typing import AbstractSet, Dict, List, Optional, Tuple
 
 import numpy as np
 import shapely
@@ -29,13 +29,14 @@ from shapely.geometry import Polygon
 
 from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.planning.proposal_path import ProposalPath
-from flowdrive_planner.scene import VehicleParameters
+from flowdrive_planner.scene import Scene, VehicleParameters
 from flowdrive_planner.scoring.collisions import box_polygons
+from flowdrive_planner.scoring.context import ScoringContext
 from flowdrive_planner.scoring.states import ego_box_coords
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS
 from flowdrive_planner.validation import check_array, check_fields, check_int, check_numbers, check_positive
 
-__all__ = ["IDMProposalConfig", "IDMProposals", "LeaderObstacles", "idm_policy_acceleration"]
+__all__ = ["IDMProposalConfig", "IDMProposals", "LeaderObstacles", "idm_policy_acceleration", "leader_obstacles"]
 
 _MIN_TARGET_MPS = 1e-3  # [m/s] a zero speed limit still gives a finite free-road term (a full brake)
 
@@ -264,3 +265,21 @@ class IDMProposals:
         acceleration = idm_policy_acceleration(velocity, target, gap, lead[:, 1], self.config)
         self.progress[rows, step] = progress + self.config.dt_s * velocity
         self.velocity[rows, step] = velocity + self.config.dt_s * acceleration
+
+
+def leader_obstacles(scene: Scene, context: ScoringContext, ignored_red: AbstractSet[str]) -> LeaderObstacles:
+    """The context's forecast obstacles (minus the touched ones) and red lights (minus ``ignored_red``)."""
+    obstacles = context.obstacles
+    agents = scene.agents
+    row = {track_id: index for index, track_id in enumerate(agents.track_ids)}
+    speeds = np.zeros(len(obstacles))
+    headings = np.zeros(len(obstacles))
+    for position, (token, is_agent) in enumerate(zip(obstacles.tokens, obstacles.is_agent)):
+        if is_agent and token in row:
+            index = row[token]
+            speeds[position] = float(np.hypot(*agents.velocities[index, -1]))
+            headings[position] = float(agents.poses[index, -1, 2])
+    active = np.array([token not in context.collided_tokens for token in obstacles.tokens], dtype=bool)
+    red = context.red_lights
+    polygons = tuple(polygon for lane_id, polygon in zip(red.lane_ids, red.polygons) if lane_id not in ignored_red)
+    return LeaderObstacles(obstacles.corners, speeds, headings, active, polygons)

@@ -32,7 +32,7 @@ from shapely.geometry import Polygon
 
 from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.planning.fallback import FallbackConfig, brake_plan
-from flowdrive_planner.planning.idm_proposals import IDMProposalConfig, IDMProposals, LeaderObstacles
+from flowdrive_planner.planning.idm_proposals import IDMProposalConfig, IDMProposals, leader_obstacles
 from flowdrive_planner.planning.proposal_path import ProposalPath
 from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Scene
@@ -40,7 +40,6 @@ from flowdrive_planner.scoring import (
     ForecastConfig,
     MetricBreakdown,
     ScorerConfig,
-    ScoringContext,
     TrackerConfig,
     build_scoring_context,
     ego_box_coords,
@@ -116,24 +115,6 @@ class PdmClosedPlan:
         return self.fallback_reason is not None
 
 
-def _leader_obstacles(scene: Scene, context: ScoringContext, ignored_red: Set[str]) -> LeaderObstacles:
-    """The context's forecast obstacles (minus the touched ones) and red lights (minus ``ignored_red``)."""
-    obstacles = context.obstacles
-    agents = scene.agents
-    row = {track_id: index for index, track_id in enumerate(agents.track_ids)}
-    speeds = np.zeros(len(obstacles))
-    headings = np.zeros(len(obstacles))
-    for position, (token, is_agent) in enumerate(zip(obstacles.tokens, obstacles.is_agent)):
-        if is_agent and token in row:
-            index = row[token]
-            speeds[position] = float(np.hypot(*agents.velocities[index, -1]))
-            headings[position] = float(agents.poses[index, -1, 2])
-    active = np.array([token not in context.collided_tokens for token in obstacles.tokens], dtype=bool)
-    red = context.red_lights
-    polygons = tuple(polygon for lane_id, polygon in zip(red.lane_ids, red.polygons) if lane_id not in ignored_red)
-    return LeaderObstacles(obstacles.corners, speeds, headings, active, polygons)
-
-
 class PdmClosedCore:
     """The PDM-Closed step (module docstring); keeps the centreline, the touched obstacles and the red lights ego
     has entered across calls: call :meth:`reset` before a new scenario."""
@@ -199,7 +180,7 @@ class PdmClosedCore:
             ego_state = context.ego_state
             generator = IDMProposals(
                 path,
-                _leader_obstacles(scene, context, self.entered_red),
+                leader_obstacles(scene, context, self.entered_red),
                 ego_state[[StateIndex.X, StateIndex.Y, StateIndex.HEADING]],
                 float(ego_state[StateIndex.VELOCITY_X]),
                 limit,

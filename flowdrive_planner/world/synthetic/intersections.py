@@ -98,7 +98,7 @@ def bezier(p0: np.ndarray, h0: float, p3: np.ndarray, h3: float, count: int = CO
     control = [p0, p0 + a * d0, p0 + 2 * a * d0, p3 - 2 * b * d3, p3 - b * d3, p3]
     t = np.linspace(0.0, 1.0, count)[:, None]
     weights = [1, 5, 10, 10, 5, 1]
-    return sum(w * (1 - t) ** (5 - i) * t**i * c for i, (w, c) in enumerate(zip(weights, control)))
+    return np.asarray(sum(w * (1 - t) ** (5 - i) * t**i * c for i, (w, c) in enumerate(zip(weights, control))))
 
 
 def _movement(angle_in: float, angle_out: float) -> str:

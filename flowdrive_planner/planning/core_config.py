@@ -1,0 +1,65 @@
+"""The planner-step settings: :class:`CoreConfig`, one YAML node (``config/core/default.yaml``) with the components'
+nodes nested."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from flowdrive_planner.config_mapping import check_types, from_mapping
+from flowdrive_planner.planning.budget import BudgetConfig
+from flowdrive_planner.planning.candidates import PlannerMode, SamplingConfig
+from flowdrive_planner.planning.fallback import FallbackConfig
+from flowdrive_planner.planning.idm_candidates import IDMCandidateConfig
+from flowdrive_planner.planning.postprocess import PostprocessConfig
+from flowdrive_planner.planning.route_copies import RouteCopyConfig
+from flowdrive_planner.scoring import ForecastConfig, ScorerConfig, TrackerConfig
+from flowdrive_planner.validation import check_fields, check_int, check_positive
+
+__all__ = ["CoreConfig"]
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """Planner-step settings, one YAML node with the components' nodes nested (units in the comments)."""
+
+    mode: PlannerMode = "flowdrive_star"  # "flowdrive" (1 sample, no guidance) | "flowdrive_star" (K guided candidates)
+    horizon_steps: int = 40  # T poses after the current one (the network's horizon)
+    dt_s: float = 0.1  # [s] between poses (postprocess.dt_s and forecast.dt must equal it; the YAML interpolates)
+    default_speed_limit_mps: float = 15.0  # [m/s] post-processing limit where the lane under ego has none
+    score_single_candidate: bool = False  # FlowDrive mode: also score its sample (enables the emergency brake)
+    require_map: bool = True  # no lane within map_check_radius_m of ego: brake plan
+    require_route: bool = True  # no route lane in the map view: brake plan
+    map_check_radius_m: float = 50.0  # [m]
+    keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
+    route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
+    idm_candidates: IDMCandidateConfig = field(default_factory=IDMCandidateConfig)  # PDM-Closed's proposals too
+    brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
+    scorer: ScorerConfig = field(default_factory=ScorerConfig)
+    forecast: ForecastConfig = field(default_factory=ForecastConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    fallback: FallbackConfig = field(default_factory=FallbackConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)
+
+    def __post_init__(self) -> None:
+        check_types(self)
+        check_int("CoreConfig.horizon_steps", self.horizon_steps, minimum=3)
+        check_fields(self, check_positive, ("dt_s", "default_speed_limit_mps", "map_check_radius_m"))
+        if abs(self.postprocess.dt_s - self.dt_s) > 1e-12 or abs(self.forecast.dt - self.dt_s) > 1e-12:
+            raise ValueError(
+                f"CoreConfig.dt_s: expected postprocess.dt_s and forecast.dt equal to {self.dt_s}, got "
+                f"{self.postprocess.dt_s} and {self.forecast.dt}"
+            )
+        proposals = self.idm_candidates.proposals
+        if proposals.proposal_steps != self.horizon_steps or abs(proposals.dt_s - self.dt_s) > 1e-12:
+            raise ValueError(
+                f"CoreConfig.idm_candidates.proposals: expected proposal_steps = horizon_steps = {self.horizon_steps} "
+                f"and dt_s = {self.dt_s}, got {proposals.proposal_steps} and {proposals.dt_s}"
+            )
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> CoreConfig:
+        """Build from a plain mapping (a YAML node; nested mappings for the components); unknown keys fail."""
+        return from_mapping(cls, values)
