@@ -35,7 +35,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
-from fuzz_cases import CLASSES, Rng, base_scenes, build_scene, parts_of
+from fuzz_cases import CLASSES
+from fuzz_scenes import Rng, base_scenes, build_scene, parts_of
 from tqdm import tqdm
 
 from flowdrive_planner.features import build_features

@@ -13,6 +13,7 @@ Import from the submodules (this package file imports nothing, so ``flowdrive --
 ``schedule``       ``WarmupCosineSchedule`` (warm-up in optimizer steps)
 ``config``         ``TrainingConfig`` and ``load_training_config`` (YAML + overrides)
 ``trainer``        ``Trainer`` (AdamW, clipping, EMA, DDP, checkpoints, resume, CSV)
+``rank_streams``   ``RankStreams``: a rank's flow / augmentation generator and dropout stream
 ``checkpoints``    checkpoint file names, newest, keep the last k
 ``loss_log``       the loss CSV
 ``non_finite``     ``NonFiniteTrainingError``: the stop on a non-finite loss or gradient, naming the samples

@@ -5,9 +5,9 @@ One optimizer step: ``grad_accum_steps`` micro-batches of ``batch_size`` samples
 DDP-wrapped module's forward** (so gradients are all-reduced; the official code bypassed DDP); then global gradient
 clipping, AdamW, the warm-up + cosine schedule and the EMA update.
 
-Random streams, all per rank and all checkpointed: the flow/augmentation generator (seed, rank) and the dropout
-stream (the global torch RNG is swapped in around each forward/backward and swapped out after, so the caller's
-global state is untouched). The model initialisation and the sampler use the shared seed.
+Random streams, all per rank and all checkpointed: the flow/augmentation generator and the dropout stream
+(:class:`~flowdrive_planner.training.rank_streams.RankStreams`). The model initialisation and the sampler use the
+shared seed.
 
 Run folder (``loop.output_dir``): ``checkpoints/step_*.pt`` (every ``checkpoint_every`` steps and at the end; the
 last ``keep_last`` kept), ``losses.csv``, ``clusters.npz`` (when fitted here) and ``model.pt`` (the EMA weights,
@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from contextlib import contextmanager, nullcontext
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Dict, Iterator, List, Optional
@@ -53,6 +53,7 @@ from flowdrive_planner.training.distributed import DistInfo, all_gather_objects,
 from flowdrive_planner.training.init_weights import load_initial_weights
 from flowdrive_planner.training.loss_log import LossLog
 from flowdrive_planner.training.non_finite import NonFiniteTrainingError, non_finite_message
+from flowdrive_planner.training.rank_streams import RankStreams
 from flowdrive_planner.training.sampler import BalancedSampler
 from flowdrive_planner.training.schedule import WarmupCosineSchedule
 from flowdrive_planner.training.worker_errors import worker_error
@@ -60,7 +61,6 @@ from flowdrive_planner.training.worker_errors import worker_error
 __all__ = ["TrainResult", "Trainer", "future_to_state", "resolve_device"]
 
 LOG = logging.getLogger(__name__)
-_FLOW_STREAM, _DROPOUT_STREAM = 1, 2
 
 
 @dataclass(frozen=True)
@@ -86,10 +86,6 @@ def resolve_device(name: str, local_rank: int = 0) -> torch.device:
 def future_to_state(future: torch.Tensor) -> torch.Tensor:
     """``[B, T, 3]`` (x, y, heading) -> ``[B, T, 4]`` (x, y, cos, sin), raw units."""
     return torch.cat([future[..., :2], torch.cos(future[..., 2:3]), torch.sin(future[..., 2:3])], dim=-1)
-
-
-def _stream_seed(seed: int, rank: int, stream: int) -> int:
-    return int(np.random.SeedSequence([seed, rank, stream]).generate_state(1, np.uint64)[0])
 
 
 class Trainer:
@@ -159,7 +155,7 @@ class Trainer:
             self.optimizer, min(optim.warmup_steps, loop.max_steps), loop.max_steps, optim.min_lr_ratio
         )
         self.ema = EMA(self.net, max_decay=optim.ema_max_decay, schedule=optim.ema_schedule)
-        self._seed_streams(loop.seed)
+        self.streams = RankStreams(loop.seed, self.info.rank, self.device)
         self.step = 0
         self.epoch = 0
         self.batch_in_epoch = 0  # batches of the current epoch already consumed
@@ -176,17 +172,6 @@ class Trainer:
         self.log.rewind(self.step)  # rows of a killed run beyond the starting step (all of them at step 0)
 
     # ----------------------------------------------------------------------------------------------------------------
-    def _seed_streams(self, seed: int, salt: int = 0) -> None:
-        rank = self.info.rank
-        self.generator = torch.Generator().manual_seed(_stream_seed(seed + salt, rank, _FLOW_STREAM))
-        dropout_seed = _stream_seed(seed + salt, rank, _DROPOUT_STREAM)
-        self.dropout_state = torch.Generator().manual_seed(dropout_seed).get_state()
-        self.cuda_dropout_state: Optional[torch.Tensor] = None
-        if self.device.type == "cuda":
-            with torch.random.fork_rng(devices=[self.device]):
-                torch.cuda.manual_seed(dropout_seed)
-                self.cuda_dropout_state = torch.cuda.get_rng_state(self.device)
-
     def _clusters(self) -> ClusterModel:
         data = self.config.data
         if data.clusters_path:
@@ -207,18 +192,6 @@ class Trainer:
         if strategy == "scenario":
             return sample_weights("scenario", scenario_types=self.dataset.scenario_types())
         return sample_weights("cluster", future=self.dataset.futures(), clusters=self._clusters())
-
-    @contextmanager
-    def _dropout_rng(self) -> Iterator[None]:
-        devices = [self.device] if self.device.type == "cuda" else []
-        with torch.random.fork_rng(devices=devices):
-            torch.set_rng_state(self.dropout_state)
-            if self.cuda_dropout_state is not None:
-                torch.cuda.set_rng_state(self.cuda_dropout_state, self.device)
-            yield
-            self.dropout_state = torch.get_rng_state()
-            if self.cuda_dropout_state is not None:
-                self.cuda_dropout_state = torch.cuda.get_rng_state(self.device)
 
     def _next_batch(self) -> TrainingBatch:
         while True:
@@ -243,7 +216,7 @@ class Trainer:
     def loss(self, batch: TrainingBatch) -> torch.Tensor:
         """The flow-matching loss of one raw batch (augmentation and noise from this rank's generator)."""
         batch = batch.to(self.device)
-        augmented = augment(batch.features, batch.future, self.config.augmentation, self.generator)
+        augmented = augment(batch.features, batch.future, self.config.augmentation, self.streams.generator)
         x_data = self.net.state_normalizer.normalize(future_to_state(augmented.future))
         model = self.model
 
@@ -254,7 +227,7 @@ class Trainer:
             velocity,
             augmented.features,
             x_data,
-            self.generator,
+            self.streams.generator,
             self.config.loop.time_sampling,
             self.net.config.time_scale,
         )
@@ -272,7 +245,7 @@ class Trainer:
             batch = self._next_batch()
             last = micro == loop.grad_accum_steps - 1
             sync = self.model.no_sync() if self.info.distributed and not last else nullcontext()  # type: ignore[operator]
-            with sync, self._dropout_rng():
+            with sync, self.streams.dropout():
                 loss = self.loss(batch)
                 (loss / loop.grad_accum_steps).backward()
             total += loss.detach()
@@ -349,16 +322,9 @@ class Trainer:
         return TrainResult(self.step, self.last_loss, newest, model_path)
 
     # ----------------------------------------------------------------------------------------------------------------
-    def _rng_state(self) -> Dict[str, Any]:
-        return {
-            "generator": self.generator.get_state(),
-            "dropout": self.dropout_state.clone(),
-            "cuda_dropout": None if self.cuda_dropout_state is None else self.cuda_dropout_state.cpu(),
-        }
-
     def save_checkpoint(self) -> Optional[Path]:
         """Write the full training state (collective: every rank must call it); returns the path on rank 0."""
-        states = all_gather_objects(self.info, self._rng_state())
+        states = all_gather_objects(self.info, self.streams.state())
         if not self.info.is_main:
             return None
         training = {
@@ -413,11 +379,7 @@ class Trainer:
         self.batch_in_epoch = int(training["batch_in_epoch"])
         states: List[Dict[str, Any]] = training["rng"]
         if int(training["world_size"]) == self.info.world_size and len(states) == self.info.world_size:
-            mine = states[self.info.rank]
-            self.generator.set_state(mine["generator"])
-            self.dropout_state = mine["dropout"]
-            if self.cuda_dropout_state is not None and mine.get("cuda_dropout") is not None:
-                self.cuda_dropout_state = mine["cuda_dropout"]
+            self.streams.load(states[self.info.rank])
         else:
             LOG.warning(
                 "resume: %s was written by %s ranks, this run has %d: fresh random streams, next epoch",
@@ -425,7 +387,7 @@ class Trainer:
                 len(states),
                 self.info.world_size,
             )
-            self._seed_streams(self.config.loop.seed, salt=self.step)
+            self.streams = RankStreams(self.config.loop.seed + self.step, self.info.rank, self.device)
             self.epoch, self.batch_in_epoch = self.epoch + 1, 0
         if self.batch_in_epoch >= self.batches_per_epoch:
             self.epoch, self.batch_in_epoch = self.epoch + 1, 0
