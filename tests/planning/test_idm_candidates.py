@@ -54,5 +54,5 @@ def test_the_core_drives_an_idm_candidate_when_the_only_sample_collides() -> Non
 
 def test_the_proposal_horizon_must_be_the_cores() -> None:
     short = IDMCandidateConfig(enabled=True, proposals=IDMProposalConfig(proposal_steps=30, trajectory_steps=40))
-    with pytest.raises(ValueError, match="idm_candidates.proposals: expected proposal_steps = horizon_steps = 40"):
+    with pytest.raises(ValueError, match=r"idm_candidates\.proposals: expected proposal_steps = horizon_steps = 40"):
         CoreConfig(idm_candidates=short)
