@@ -1,10 +1,16 @@
 """The planner-step settings: :class:`CoreConfig`, one YAML node (``config/core/default.yaml``) with the components'
-nodes nested."""
+nodes nested.
+
+The defaults are the recommended step: the published FlowDrive* step plus the four settings that won their paired
+ablation on synthetic-val (``docs/results.md``): route-following copies, PDM-Closed's IDM proposals as candidates,
+braking forecasts and a drivable area that reaches as far as a fast plan. :meth:`CoreConfig.published` (and
+``config/core/official.yaml``) is the published step, those four off.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Dict, Mapping
 
 from flowdrive_planner.config_mapping import check_types, from_mapping
 from flowdrive_planner.planning.budget import BudgetConfig
@@ -17,6 +23,9 @@ from flowdrive_planner.scoring import ForecastConfig, ScorerConfig, TrackerConfi
 from flowdrive_planner.validation import check_fields, check_int, check_positive
 
 __all__ = ["CoreConfig"]
+
+# the scorer's forecast: braking agents keep braking; lanes within 120 m are drivable (a 4 s plan at 29 m/s)
+_FORECAST = ForecastConfig(decelerating_agents=True, drivable_radius_m=120.0)
 
 
 @dataclass(frozen=True)
@@ -32,13 +41,13 @@ class CoreConfig:
     require_route: bool = True  # no route lane in the map view: brake plan
     map_check_radius_m: float = 50.0  # [m]
     keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
-    route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
-    idm_candidates: IDMCandidateConfig = field(default_factory=IDMCandidateConfig)  # PDM-Closed's proposals too
+    route_copies: RouteCopyConfig = field(default_factory=lambda: RouteCopyConfig(num_copies=6))  # samples on the route
+    idm_candidates: IDMCandidateConfig = field(default_factory=lambda: IDMCandidateConfig(enabled=True))  # + PDM's 15
     brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=ScorerConfig)
-    forecast: ForecastConfig = field(default_factory=ForecastConfig)
+    forecast: ForecastConfig = field(default_factory=lambda: _FORECAST)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)
@@ -63,3 +72,15 @@ class CoreConfig:
     def from_dict(cls, values: Mapping[str, Any]) -> CoreConfig:
         """Build from a plain mapping (a YAML node; nested mappings for the components); unknown keys fail."""
         return from_mapping(cls, values)
+
+    @classmethod
+    def published(cls, **changes: Any) -> CoreConfig:
+        """The published FlowDrive* step (``config/core/official.yaml``): the defaults without the route copies, the
+        IDM candidates, the braking forecasts and the wider drivable area; ``changes`` are further fields."""
+        values: Dict[str, Any] = {
+            "route_copies": RouteCopyConfig(),
+            "idm_candidates": IDMCandidateConfig(),
+            "forecast": ForecastConfig(),
+        }
+        values.update(changes)
+        return cls(**values)

@@ -9,10 +9,12 @@ import numpy as np
 import torch
 
 from flowdrive_planner.model import FlowDriveNet, ModelConfig
+from flowdrive_planner.planning import CoreConfig
 from flowdrive_planner.scene import AgentTracks, AgentType, EgoState, Lane, MapView, Scene
 
 LANE_WIDTH = 3.5  # [m]
 SEGMENT_LENGTH = 60.0  # [m]
+PUBLISHED = CoreConfig.published()  # the published FlowDrive* step (the core unit tests pin it)
 HISTORY = 21  # frames (2 s at 0.1 s)
 
 

@@ -22,7 +22,7 @@ from flowdrive_planner.planning import (
     degraded_sampling,
 )
 
-from .scenes import lead_vehicle_scene, small_net
+from .scenes import PUBLISHED, lead_vehicle_scene, small_net
 
 LEVELS = (BudgetLevel(noises_per_offset=3), BudgetLevel(noises_per_offset=1), BudgetLevel(1, 4))
 
@@ -155,10 +155,10 @@ def test_a_degraded_step_samples_fewer_candidates_with_fewer_velocity_calls() ->
     net = CountingNet()
     # A 1000 s budget: the real steps never reach it, so only the times fed below move the level.
     budget = BudgetConfig(step_budget_s=1000.0, recover_after_steps=0)
-    core = FlowDriveCore(net, CoreConfig(budget=budget))
+    core = FlowDriveCore(net, CoreConfig.published(budget=budget))
     full = core.plan(scene, torch.Generator().manual_seed(3))
     assert full.budget_level == 0 and full.num_candidates == 30 and net.take_rows() == [30] * 8
-    reference = FlowDriveCore(small_net()).plan(scene, torch.Generator().manual_seed(3))  # the guard off
+    reference = FlowDriveCore(small_net(), PUBLISHED).plan(scene, torch.Generator().manual_seed(3))  # the guard off
     np.testing.assert_array_equal(full.poses, reference.poses)  # level 0 is the configured sampling, bit for bit
     np.testing.assert_array_equal(full.candidates, reference.candidates)  # type: ignore[arg-type]
     expected = [(1, 15, [15] * 8), (2, 5, [5] * 8), (3, 5, [5] * 4)]
@@ -190,9 +190,9 @@ def test_plan_feeds_its_step_time_to_the_guard(caplog: pytest.LogCaptureFixture)
 def test_the_guard_needs_a_flow_sampler() -> None:
     budget = BudgetConfig(step_budget_s=1.0)
     with pytest.raises(ValueError, match=r"CoreConfig\.budget: the budget guard degrades a FlowSampler's settings"):
-        FlowDriveCore(small_net(), CoreConfig(budget=budget), sampler=lambda net, context, generator: context)
+        FlowDriveCore(small_net(), CoreConfig.published(budget=budget), sampler=lambda net, context, generator: context)
     custom = FlowSampler("flowdrive_star", SamplingConfig(num_steps=2))
-    core = FlowDriveCore(small_net(), CoreConfig(budget=budget), sampler=custom)
+    core = FlowDriveCore(small_net(), CoreConfig.published(budget=budget), sampler=custom)
     for _ in range(3):
         core.budget.update(1.0)
     net = CountingNet()

@@ -19,7 +19,7 @@ from flowdrive_planner.planning.candidates import FlowSampler, SamplingConfig, d
 from flowdrive_planner.planning.stages import CORE_STAGES
 from flowdrive_planner.scene import MapView, Scene, StaticObjects, StaticObjectType
 
-from .scenes import LANE_WIDTH, ego_history, lead_vehicle_scene, small_net, straight_road, vehicles
+from .scenes import LANE_WIDTH, PUBLISHED, ego_history, lead_vehicle_scene, small_net, straight_road, vehicles
 
 T = 40
 DT = 0.1
@@ -66,7 +66,7 @@ class NaNNet:
 
 @pytest.fixture(scope="module")
 def star_plan() -> Plan:
-    core = FlowDriveCore(small_net())
+    core = FlowDriveCore(small_net(), PUBLISHED)
     return core.plan(lead_vehicle_scene(), torch.Generator().manual_seed(0))
 
 
@@ -99,7 +99,7 @@ def test_selection_picks_the_safe_candidate() -> None:
     speeds_follow = np.maximum(8.0 - 1.0 * TIMES, 5.0)  # settles behind it
     off_road = -LANE_WIDTH / 2 - 8.0 * np.clip(TIMES / 3.0, 0.0, 1.0)  # swerves right, off the road
     local = np.stack([profile(speeds_fast), profile(speeds_follow), profile(speeds_follow, off_road + LANE_WIDTH / 2)])
-    core = FlowDriveCore(small_net(), sampler=fixed_sampler(local))
+    core = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(local))
     plan = core.plan(scene)
     assert plan.scores is not None and plan.metrics is not None
     assert plan.chosen_index == 1 and plan.best_index == 1 and not plan.emergency_brake
@@ -119,7 +119,7 @@ def test_emergency_brake_replaces_the_plan() -> None:
         route_roadblock_ids=("rb0", "rb1", "rb2"),
     )
     local = np.stack([profile(np.full(T, 4.0))] * 3)  # all drive into the stopped car within a second
-    plan = FlowDriveCore(small_net(), sampler=fixed_sampler(local)).plan(scene)
+    plan = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(local)).plan(scene)
     assert plan.emergency_brake and not plan.fallback and plan.chosen_index is None
     assert plan.metrics is not None and np.all(plan.metrics.no_at_fault_collision == 0)
     travelled = plan.poses[-1, 0] - plan.poses[0, 0]
@@ -128,12 +128,12 @@ def test_emergency_brake_replaces_the_plan() -> None:
 
 
 def test_flowdrive_mode_returns_one_unscored_candidate() -> None:
-    plan = FlowDriveCore(small_net(), CoreConfig(mode="flowdrive")).plan(
+    plan = FlowDriveCore(small_net(), CoreConfig.published(mode="flowdrive")).plan(
         lead_vehicle_scene(), torch.Generator().manual_seed(0)
     )
     assert plan.num_candidates == 1 and plan.chosen_index == 0 and plan.scores is None and not plan.fallback
     assert "score" not in plan.timings_ms
-    scored = FlowDriveCore(small_net(), CoreConfig(mode="flowdrive", score_single_candidate=True))
+    scored = FlowDriveCore(small_net(), CoreConfig.published(mode="flowdrive", score_single_candidate=True))
     plan = scored.plan(lead_vehicle_scene(), torch.Generator().manual_seed(0))
     assert plan.scores is not None and plan.scores.shape == (1,)
 
@@ -156,7 +156,7 @@ def test_the_sampler_follows_the_networks_horizon() -> None:
 
 
 def test_same_seed_same_plan() -> None:
-    core = FlowDriveCore(small_net(), CoreConfig(sampling=SamplingConfig(num_steps=2)))
+    core = FlowDriveCore(small_net(), CoreConfig.published(sampling=SamplingConfig(num_steps=2)))
     scene = lead_vehicle_scene()
     first = core.plan(scene, torch.Generator().manual_seed(7))
     second = core.plan(scene, torch.Generator().manual_seed(7))
@@ -180,7 +180,7 @@ def check_brake_plan(plan: Plan, scene: Scene) -> None:
 def test_nan_network_gives_a_brake_plan_along_the_lane(caplog: pytest.LogCaptureFixture) -> None:
     scene = lead_vehicle_scene()
     with caplog.at_level(logging.WARNING):
-        plan = FlowDriveCore(NaNNet()).plan(scene, torch.Generator().manual_seed(0))
+        plan = FlowDriveCore(NaNNet(), PUBLISHED).plan(scene, torch.Generator().manual_seed(0))
     check_brake_plan(plan, scene)
     assert "non-finite" in str(plan.fallback_reason)
     assert len(warnings_of(caplog)) == 1 and "non-finite" in warnings_of(caplog)[0].getMessage()
@@ -192,7 +192,7 @@ def test_nan_network_gives_a_brake_plan_along_the_lane(caplog: pytest.LogCapture
 def test_empty_map_gives_a_straight_brake_plan(caplog: pytest.LogCaptureFixture) -> None:
     scene = Scene(ego=ego_history(heading=0.3))
     with caplog.at_level(logging.WARNING):
-        plan = FlowDriveCore(small_net()).plan(scene)
+        plan = FlowDriveCore(small_net(), PUBLISHED).plan(scene)
     check_brake_plan(plan, scene)
     assert "empty map" in str(plan.fallback_reason) and len(warnings_of(caplog)) == 1
     np.testing.assert_allclose(plan.poses[:, 2], 0.3)
@@ -201,11 +201,13 @@ def test_empty_map_gives_a_straight_brake_plan(caplog: pytest.LogCaptureFixture)
 def test_missing_route_gives_a_brake_plan_along_the_current_lane(caplog: pytest.LogCaptureFixture) -> None:
     scene = Scene(ego=ego_history(), map=MapView(straight_road()), route_roadblock_ids=("elsewhere",))
     with caplog.at_level(logging.WARNING):
-        plan = FlowDriveCore(small_net()).plan(scene)
+        plan = FlowDriveCore(small_net(), PUBLISHED).plan(scene)
     check_brake_plan(plan, scene)
     assert "no route" in str(plan.fallback_reason) and len(warnings_of(caplog)) == 1
     np.testing.assert_allclose(plan.poses[:, 1], -LANE_WIDTH / 2, atol=1e-9)
-    allowed = FlowDriveCore(small_net(), CoreConfig(require_route=False, sampling=SamplingConfig(num_steps=1)))
+    allowed = FlowDriveCore(
+        small_net(), CoreConfig.published(require_route=False, sampling=SamplingConfig(num_steps=1))
+    )
     caplog.clear()
     with caplog.at_level(logging.WARNING):
         plan = allowed.plan(scene, torch.Generator().manual_seed(0))
@@ -221,15 +223,17 @@ def test_component_exceptions_become_fallbacks(caplog: pytest.LogCaptureFixture)
     scene = lead_vehicle_scene()
     local = np.stack([profile(np.full(T, 8.0))] * 2)
     with caplog.at_level(logging.WARNING):
-        plan = FlowDriveCore(small_net(), sampler=fixed_sampler(local), scorer=broken_scorer).plan(scene)
+        plan = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(local), scorer=broken_scorer).plan(scene)
     check_brake_plan(plan, scene)
     assert plan.fallback_reason == "RuntimeError: scorer exploded" and len(warnings_of(caplog)) == 1
     assert plan.candidates is not None and plan.candidates.shape == (2, T, 3)  # kept for rendering
-    wrong_shape = FlowDriveCore(small_net(), sampler=lambda net, context, generator: torch.zeros(1, 3, 10, 4))
+    wrong_shape = FlowDriveCore(
+        small_net(), PUBLISHED, sampler=lambda net, context, generator: torch.zeros(1, 3, 10, 4)
+    )
     plan = wrong_shape.plan(scene)
     assert plan.fallback and "sampler: expected candidates of shape" in str(plan.fallback_reason)
     with pytest.raises(ValueError, match="scene: expected a Scene"):
-        FlowDriveCore(small_net()).plan("not a scene")  # type: ignore[arg-type]
+        FlowDriveCore(small_net(), PUBLISHED).plan("not a scene")  # type: ignore[arg-type]
 
 
 def test_speed_limit_of_the_lane_under_ego_reaches_the_postprocessor() -> None:
@@ -246,11 +250,11 @@ def test_speed_limit_of_the_lane_under_ego_reaches_the_postprocessor() -> None:
             map=MapView(straight_road(speed_limit_mps=limit)),  # type: ignore[arg-type]
             route_roadblock_ids=("rb0", "rb1", "rb2"),
         )
-        FlowDriveCore(small_net(), sampler=fixed_sampler(local), postprocessor=spy).plan(scene)
+        FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(local), postprocessor=spy).plan(scene)
     assert seen == [11.0, 15.0]
     fast = np.stack([profile(np.full(T, 20.0))])
     scene = lead_vehicle_scene(lead_gap_m=200.0)
-    plan = FlowDriveCore(small_net(), sampler=fixed_sampler(fast)).plan(scene)  # lanes limited to 13 m/s
+    plan = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(fast)).plan(scene)  # lanes limited to 13 m/s
     speeds = np.linalg.norm(np.diff(plan.poses[:, :2], axis=0), axis=-1) / DT
     assert speeds.max() <= 13.0 + 1e-6
 
@@ -262,7 +266,7 @@ def test_collided_obstacles_are_remembered_until_reset() -> None:
     scene = Scene(
         ego=ego_history(), static_objects=cone, map=MapView(straight_road()), route_roadblock_ids=("rb0", "rb1", "rb2")
     )
-    core = FlowDriveCore(small_net(), sampler=fixed_sampler(np.stack([profile(np.full(T, 8.0))])))
+    core = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(np.stack([profile(np.full(T, 8.0))])))
     core.plan(scene)
     assert core.collided == frozenset({"static_0"})
     core.reset()
@@ -271,7 +275,7 @@ def test_collided_obstacles_are_remembered_until_reset() -> None:
 
 def test_from_checkpoint_matches_the_network(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path / "net.pt", small_net())
-    config = CoreConfig(sampling=SamplingConfig(num_steps=2))
+    config = CoreConfig.published(sampling=SamplingConfig(num_steps=2))
     loaded = FlowDriveCore.from_checkpoint(path, config).plan(lead_vehicle_scene(), torch.Generator().manual_seed(1))
     direct = FlowDriveCore(small_net(), config).plan(lead_vehicle_scene(), torch.Generator().manual_seed(1))
     np.testing.assert_array_equal(loaded.poses, direct.poses)

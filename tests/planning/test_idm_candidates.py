@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from flowdrive_planner.geometry import global_to_local_poses
-from flowdrive_planner.planning import CoreConfig, FlowDriveCore
+from flowdrive_planner.planning import CoreConfig, FlowDriveCore, SamplingConfig
 from flowdrive_planner.planning.idm_candidates import IDMCandidateConfig, idm_candidates
 from flowdrive_planner.planning.idm_proposals import IDMProposalConfig
 from flowdrive_planner.planning.lanes import current_lane
@@ -45,11 +46,22 @@ def test_no_candidates_without_a_route() -> None:
 def test_the_core_drives_an_idm_candidate_when_the_only_sample_collides() -> None:
     scene = lead_vehicle_scene(ego_speed=8.0, lead_gap_m=25.0, lead_speed=0.0)  # stopped lead, above the EB gate
     sampler = fixed_sampler(profile(np.full(40, 8.0))[None])  # keeps 8 m/s into it
-    plan = FlowDriveCore(small_net(), CoreConfig(idm_candidates=ON), sampler=sampler).plan(scene)
+    plan = FlowDriveCore(small_net(), CoreConfig.published(idm_candidates=ON), sampler=sampler).plan(scene)
     assert plan.candidates is not None and plan.candidates.shape == (16, 40, 3)
     assert plan.metrics is not None and plan.metrics.no_at_fault_collision[0] == 0.0
     assert plan.chosen_index is not None and plan.chosen_index >= 1 and not plan.emergency_brake
     assert plan.metrics.no_at_fault_collision[plan.chosen_index] == 1.0
+
+
+def test_the_default_step_scores_the_samples_then_six_copies_then_fifteen_proposals() -> None:
+    scene = lead_vehicle_scene(ego_speed=8.0, lead_gap_m=25.0, lead_speed=2.0)
+    plan = FlowDriveCore(small_net(), CoreConfig(sampling=SamplingConfig(num_steps=2))).plan(
+        scene, torch.Generator().manual_seed(0)
+    )
+    assert plan.candidates is not None and plan.candidates.shape == (30 + 6 + 15, 40, 3)
+    route = route_centerline(scene)
+    expected = idm_candidates(scene, route, current_lane(scene, route), ON, CoreConfig().forecast)
+    np.testing.assert_allclose(plan.candidates[36:], expected, atol=1e-12)
 
 
 def test_the_proposal_horizon_must_be_the_cores() -> None:

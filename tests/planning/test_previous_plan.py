@@ -14,7 +14,7 @@ from flowdrive_planner.planning import CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
 from flowdrive_planner.scene import Scene
 
-from .scenes import lead_vehicle_scene, small_net
+from .scenes import PUBLISHED, lead_vehicle_scene, small_net
 from .test_core import TIMES, fixed_sampler, profile
 
 
@@ -74,7 +74,7 @@ def test_the_core_offers_the_previous_plan_first_and_it_rescues_a_bad_sample_set
     follow = profile(np.maximum(8.0 - 1.0 * TIMES, 5.0))  # settles behind the lead vehicle
     fast = profile(np.minimum(8.0 + 2.2 * TIMES, 13.0))  # catches it
     sampler = SwitchingSampler(np.stack([fast, follow]), np.stack([fast]))
-    core = FlowDriveCore(small_net(), CoreConfig(keep_previous_plan=True), sampler=sampler)
+    core = FlowDriveCore(small_net(), CoreConfig.published(keep_previous_plan=True), sampler=sampler)
     first = core.plan(scene)
     assert first.candidates is not None and first.candidates.shape[0] == 2 and first.chosen_index == 1
     later = one_step_later(scene, distance_m=float(first.poses[1, 0] - first.poses[0, 0]))
@@ -91,7 +91,7 @@ def test_the_core_offers_the_previous_plan_first_and_it_rescues_a_bad_sample_set
 
 def test_without_the_setting_nothing_is_kept() -> None:
     scene = lead_vehicle_scene()
-    core = FlowDriveCore(small_net(), sampler=fixed_sampler(np.stack([profile(np.full(40, 8.0))])))
+    core = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(np.stack([profile(np.full(40, 8.0))])))
     core.plan(scene)
     assert core.previous is None
     assert core.plan(one_step_later(scene, 0.8)).candidates.shape[0] == 1  # type: ignore[union-attr]

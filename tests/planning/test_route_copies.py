@@ -11,7 +11,7 @@ import pytest
 from flowdrive_planner.planning import CoreConfig, FlowDriveCore
 from flowdrive_planner.planning.route_copies import RouteCopyConfig, copied_indices, route_copies
 
-from .scenes import lead_vehicle_scene, small_net
+from .scenes import PUBLISHED, lead_vehicle_scene, small_net
 from .test_core import TIMES, fixed_sampler, profile
 
 ON = RouteCopyConfig(num_copies=1)
@@ -74,9 +74,9 @@ def test_the_core_drives_a_copy_when_the_only_sample_leaves_the_road() -> None:
     scene = lead_vehicle_scene(ego_speed=8.0, lead_gap_m=80.0, lead_speed=8.0)  # road y in [-3.5, 3.5]
     off_road = profile(np.full(40, 8.0), lateral=np.linspace(0.3, 12.0, 40))  # ends 12 m to the left
     sampler = fixed_sampler(off_road[None])
-    plain = FlowDriveCore(small_net(), sampler=sampler).plan(scene)
+    plain = FlowDriveCore(small_net(), PUBLISHED, sampler=sampler).plan(scene)
     assert plain.metrics is not None and plain.metrics.drivable_area_compliance[0] == 0.0
-    core = FlowDriveCore(small_net(), CoreConfig(route_copies=RouteCopyConfig(num_copies=1)), sampler=sampler)
+    core = FlowDriveCore(small_net(), CoreConfig.published(route_copies=RouteCopyConfig(num_copies=1)), sampler=sampler)
     plan = core.plan(scene)
     assert plan.candidates is not None and plan.candidates.shape == (2, 40, 3)  # the sample, then its copy
     assert plan.metrics is not None and plan.metrics.drivable_area_compliance[1] == 1.0
