@@ -12,13 +12,15 @@ Per planner: planner CPU seconds per simulated second (``time.process_time`` aro
 (planner + scene building, tracking, agents; ``initialize`` included), the median and 95th percentile of its calls'
 wall time over every step of every scenario, and the median of the rest of the step ("runner": the closed-loop step
 minus the planner call). For flowdrive / flowdrive_star: the median wall time of every core stage
-(``Plan.timings_ms``; a stage a step did not run counts 0 there, "–" when no step ran it).
+(``Plan.timings_ms``; a stage a step did not run counts 0 there, "–" when no step ran it) and the share of steps
+that drove each candidate source (``Plan.chosen_source``: sampled, route copy, IDM proposal, brake plan, ...).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections import Counter
 from typing import Dict, List, Mapping, Sequence
 
 import numpy as np
@@ -45,6 +47,7 @@ class PlannerRuns:
         self.planner_cpu_s: List[np.ndarray] = []
         self.step_s: List[np.ndarray] = []
         self.stages_ms: List[Mapping[str, float]] = []
+        self.sources: Counter[str] = Counter()
         self.loop_cpu_s = 0.0
 
     def add(self, result: SimulationResult, loop_cpu_s: float) -> None:
@@ -79,6 +82,7 @@ def run_planner(name: str, scenarios: Sequence[Scenario], steps: int, options: M
         runs.add(result, time.process_time() - tic)
         if isinstance(planner, FlowDriveSimPlanner):
             runs.stages_ms += planner.stage_timings_ms
+            runs.sources.update(planner.chosen_sources)
     return runs
 
 
@@ -114,6 +118,21 @@ def stage_table(results: Mapping[str, PlannerRuns]) -> List[str]:
     return lines
 
 
+def source_table(results: Mapping[str, PlannerRuns]) -> List[str]:
+    """Markdown rows: per FlowDrive planner, the share of steps that drove each candidate source."""
+    names = [name for name, runs in results.items() if runs.sources]
+    if not names:
+        return []
+    labels = sorted({label for name in names for label in results[name].sources})
+    lines = ["| planner | steps | " + " | ".join(labels) + " |", "|---" * (len(labels) + 2) + "|"]
+    for name in names:
+        counts = results[name].sources
+        total = sum(counts.values())
+        cells = [f"{counts[label] / total:.1%}" for label in labels]
+        lines.append(f"| {name} | {total} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--suite", default="synthetic-val")
@@ -140,6 +159,8 @@ def main() -> None:
     if stages:
         print("\nFlowDrive core stages per step (median over every step):")
         print("\n".join(stages))
+        print("\nWhat the FlowDrive planners drove (share of steps):")
+        print("\n".join(source_table(results)))
 
 
 if __name__ == "__main__":

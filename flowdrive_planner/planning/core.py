@@ -92,6 +92,7 @@ class _Progress:
     lane: Optional[Lane] = None
     map_known: bool = False
     candidates: Optional[np.ndarray] = None
+    sources: Tuple[str, ...] = ()  # one label per candidate (Plan.candidate_sources)
     outcome: Optional[ScoringOutcome] = None
     timings_ms: Dict[str, float] = field(default_factory=dict)
     budget_level: int = 0
@@ -261,15 +262,17 @@ class FlowDriveCore:
             if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
                 raise _PlanningError("non-finite or misshapen candidates after post-processing")
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
+            sources: Tuple[str, ...] = ("sampled",) * len(candidates)
             if scored:
-                candidates = with_rule_candidates(
+                candidates, sources = with_rule_candidates(
                     candidates, scene, progress.route, progress.lane, self.rules, self.times_s, self.collided
                 )  # [K + N, T, 3]: the sampled ones first
             if scored and config.keep_previous_plan and self.previous is not None:
                 now = float(scene.ego.time_s[-1])
                 kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
                 candidates = np.concatenate([kept[None], candidates])  # [K + 1, T, 3], the kept plan first
-            progress.candidates = candidates
+                sources = ("previous", *sources)
+            progress.candidates, progress.sources = candidates, sources
         outcome: Optional[ScoringOutcome] = None
         if scored:
             with timer("score"):
@@ -314,6 +317,7 @@ class FlowDriveCore:
             timings_ms=progress.timings_ms,
             emergency_brake=emergency,
             budget_level=progress.budget_level,
+            candidate_sources=progress.sources,
         )
 
     def _fallback_plan(self, scene: Scene, reason: str, progress: _Progress) -> Plan:
@@ -350,4 +354,5 @@ class FlowDriveCore:
             fallback=True,
             fallback_reason=reason,
             budget_level=progress.budget_level,
+            candidate_sources=progress.sources if candidates is not None else (),
         )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
@@ -11,7 +11,9 @@ from flowdrive_planner.geometry import global_to_local_poses
 from flowdrive_planner.scoring import MetricBreakdown
 from flowdrive_planner.validation import check_array, check_int
 
-__all__ = ["Plan"]
+__all__ = ["CANDIDATE_SOURCES", "Plan"]
+
+CANDIDATE_SOURCES = ("previous", "sampled", "copy", "idm", "brake")  # where a scored candidate came from
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,6 +38,8 @@ class Plan:
         emergency_brake: True when the scorer's emergency brake replaced the chosen candidate.
         budget_level: the budget guard's sampling level of this step (0: the configured sampling; ``i``: the
             core's ``budget.levels[i - 1]``, fewer candidates or Euler steps).
+        candidate_sources: one label per candidate, where it came from (:data:`CANDIDATE_SOURCES`: ``previous``
+            plan, ``sampled``, route ``copy``, ``idm`` proposal, ``brake`` plan); empty when not known.
     """
 
     poses: np.ndarray
@@ -51,6 +55,7 @@ class Plan:
     fallback_reason: Optional[str] = None
     emergency_brake: bool = False
     budget_level: int = 0
+    candidate_sources: Tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         check_int("Plan.budget_level", self.budget_level, minimum=0)
@@ -77,6 +82,13 @@ class Plan:
             index = getattr(self, name)
             if index is not None and (count is None or not 0 <= index < count):
                 raise ValueError(f"Plan.{name}: expected an index into {count} candidates, got {index}")
+        sources = tuple(self.candidate_sources)
+        object.__setattr__(self, "candidate_sources", sources)
+        if sources and (len(sources) != count or not set(sources) <= set(CANDIDATE_SOURCES)):
+            raise ValueError(
+                f"Plan.candidate_sources: expected one of {list(CANDIDATE_SOURCES)} per candidate ({count}), got "
+                f"{len(sources)} labels {sorted(set(sources))}"
+            )
         if self.fallback and not self.fallback_reason:
             raise ValueError("Plan.fallback_reason: expected a reason for a fallback plan, got none")
 
@@ -84,6 +96,16 @@ class Plan:
     def num_candidates(self) -> int:
         """``K`` (0 when no finite candidates were produced)."""
         return 0 if self.candidates is None else len(self.candidates)
+
+    @property
+    def chosen_source(self) -> str:
+        """What was driven: ``fallback``, ``emergency_brake``, or the source label of the chosen candidate
+        (``unknown`` without labels)."""
+        if self.fallback:
+            return "fallback"
+        if self.emergency_brake or self.chosen_index is None:
+            return "emergency_brake"
+        return self.candidate_sources[self.chosen_index] if self.candidate_sources else "unknown"
 
     @property
     def horizon_s(self) -> float:

@@ -10,7 +10,7 @@ maximum).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import FrozenSet, Optional
+from typing import FrozenSet, List, Optional, Tuple
 
 import numpy as np
 
@@ -55,18 +55,20 @@ def with_rule_candidates(
     rules: RuleCandidates,
     times_s: np.ndarray,
     collided: FrozenSet[str] = frozenset(),
-) -> np.ndarray:
+) -> Tuple[np.ndarray, Tuple[str, ...]]:
     """Ego-frame ``candidates [K, T, 3]`` followed by the rule-based candidates ``rules`` asks for (module
-    docstring), the brake plan at ``times_s [T + 1]`` (``times_s[0] = 0``) -> ``[K + N, T, 3]``. ``collided``: the
-    obstacle tokens ego has overlapped so far (the IDM proposals do not follow them)."""
+    docstring), the brake plan at ``times_s [T + 1]`` (``times_s[0] = 0``) -> ``[K + N, T, 3]`` and one source label
+    per row (``sampled``, ``copy``, ``idm``, ``brake``; :data:`~flowdrive_planner.planning.plan.CANDIDATE_SOURCES`).
+    ``collided``: the obstacle tokens ego has overlapped so far (the IDM proposals do not follow them)."""
     ego_pose = np.asarray(scene.ego.pose, dtype=np.float64)
-    parts = [candidates]
+    parts: List[Tuple[str, np.ndarray]] = [("sampled", candidates)]
     if rules.copies.enabled:
         centerline = None if route is None else route.points
-        parts.append(route_copies(candidates, centerline, ego_pose, scene.ego.speed, rules.copies))
+        parts.append(("copy", route_copies(candidates, centerline, ego_pose, scene.ego.speed, rules.copies)))
     if rules.idm.enabled:
-        parts.append(idm_candidates(scene, route, lane, rules.idm, rules.forecast, collided))
+        parts.append(("idm", idm_candidates(scene, route, lane, rules.idm, rules.forecast, collided)))
     if rules.brake is not None:
         poses = brake_plan(rules.brake, times_s, ego_pose, scene.ego.speed, brake_path(route, lane))  # [T + 1, 3]
-        parts.append(global_to_local_poses(poses[1:], ego_pose)[None])
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+        parts.append(("brake", global_to_local_poses(poses[1:], ego_pose)[None]))
+    sources = tuple(label for label, rows in parts for _ in range(len(rows)))
+    return (candidates if len(parts) == 1 else np.concatenate([rows for _, rows in parts])), sources

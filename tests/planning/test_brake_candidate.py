@@ -18,6 +18,8 @@ def test_the_core_brakes_with_the_brake_candidate_when_the_only_sample_collides(
     assert plain.metrics is not None and plain.metrics.no_at_fault_collision[0] == 0.0
     plan = FlowDriveCore(small_net(), CoreConfig(brake_candidate=True), sampler=sampler).plan(scene)
     assert plan.candidates is not None and plan.candidates.shape == (2, 40, 3) and plan.chosen_index == 1
+    assert plan.candidate_sources == ("sampled", "brake") and plain.chosen_source == "sampled"
+    assert plan.chosen_source == "brake"
     assert plan.metrics is not None and plan.metrics.no_at_fault_collision[1] == 1.0
     stop = 8.0**2 / (2 * 3.0)  # [m] at the fallback's 3 m/s^2
     np.testing.assert_allclose(plan.candidates[1, -1, :2], [stop, 0.0], atol=1e-6)

@@ -121,6 +121,7 @@ def test_emergency_brake_replaces_the_plan() -> None:
     local = np.stack([profile(np.full(T, 4.0))] * 3)  # all drive into the stopped car within a second
     plan = FlowDriveCore(small_net(), sampler=fixed_sampler(local)).plan(scene)
     assert plan.emergency_brake and not plan.fallback and plan.chosen_index is None
+    assert plan.chosen_source == "emergency_brake"
     assert plan.metrics is not None and np.all(plan.metrics.no_at_fault_collision == 0)
     travelled = plan.poses[-1, 0] - plan.poses[0, 0]
     assert travelled == pytest.approx(4.0**2 / (2 * 4.0), abs=1e-9)  # stops at 4 m/s^2
@@ -168,6 +169,7 @@ def test_same_seed_same_plan() -> None:
 
 
 def check_brake_plan(plan: Plan, scene: Scene) -> None:
+    assert plan.chosen_source == "fallback"
     assert plan.fallback and plan.fallback_reason and plan.chosen_index is None
     assert plan.poses.shape == (T + 1, 3) and np.all(np.isfinite(plan.poses))
     np.testing.assert_array_equal(plan.poses[0], scene.ego.pose)

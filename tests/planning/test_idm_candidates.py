@@ -50,6 +50,7 @@ def test_the_core_drives_an_idm_candidate_when_the_only_sample_collides() -> Non
     assert plan.metrics is not None and plan.metrics.no_at_fault_collision[0] == 0.0
     assert plan.chosen_index is not None and plan.chosen_index >= 1 and not plan.emergency_brake
     assert plan.metrics.no_at_fault_collision[plan.chosen_index] == 1.0
+    assert plan.candidate_sources == ("sampled",) + ("idm",) * 15 and plan.chosen_source == "idm"
 
 
 def test_the_proposal_horizon_must_be_the_cores() -> None:

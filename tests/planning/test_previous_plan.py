@@ -84,6 +84,7 @@ def test_the_core_offers_the_previous_plan_first_and_it_rescues_a_bad_sample_set
     np.testing.assert_allclose(second.candidates[0], expected, atol=1e-12)
     assert second.metrics is not None and second.metrics.no_at_fault_collision[1] == 0.0  # the sample collides
     assert second.chosen_index == 0 and not second.emergency_brake  # the kept plan is driven on
+    assert second.candidate_sources == ("previous", "sampled") and second.chosen_source == "previous"
     np.testing.assert_allclose(second.poses[1:], local_to_global_poses(second.candidates[0], later.ego.pose))
     core.reset()
     assert core.previous is None

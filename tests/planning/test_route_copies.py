@@ -81,4 +81,5 @@ def test_the_core_drives_a_copy_when_the_only_sample_leaves_the_road() -> None:
     assert plan.candidates is not None and plan.candidates.shape == (2, 40, 3)  # the sample, then its copy
     assert plan.metrics is not None and plan.metrics.drivable_area_compliance[1] == 1.0
     assert plan.chosen_index == 1 and not plan.fallback
+    assert plan.candidate_sources == ("sampled", "copy") and plan.chosen_source == "copy"
     assert math.isclose(float(plan.poses[-1, 1]), -1.75, abs_tol=1e-6)  # ends in the middle of ego's lane

@@ -35,6 +35,8 @@ class FlowDriveSimPlanner(SimPlanner):
         stage_timings_ms: per call since ``initialize``, the core's ``Plan.timings_ms`` (stage -> wall ms;
             :data:`~flowdrive_planner.planning.stages.CORE_STAGES` and ``total``;
             :func:`~flowdrive_planner.planning.stages.stage_series` makes per-stage arrays of them).
+        chosen_sources: per call since ``initialize``, what was driven (``Plan.chosen_source``: ``sampled``,
+            ``copy``, ``idm``, ``brake``, ``previous``, ``emergency_brake`` or ``fallback``).
     """
 
     def __init__(self, core: FlowDriveCore, seed: int = 0, label: str = "flowdrive") -> None:
@@ -42,6 +44,7 @@ class FlowDriveSimPlanner(SimPlanner):
         self.seed = int(seed)
         self.label = label
         self.stage_timings_ms: List[Dict[str, float]] = []
+        self.chosen_sources: List[str] = []
 
     def name(self) -> str:
         return self.label
@@ -50,11 +53,13 @@ class FlowDriveSimPlanner(SimPlanner):
         del initialization
         self.core.reset()
         self.stage_timings_ms = []
+        self.chosen_sources = []
 
     def compute_trajectory(self, planner_input: SimInput) -> SimTrajectory:
         generator = step_generator(self.seed, planner_input.iteration)
         plan = self.core.plan(planner_input.scene, generator)
         self.stage_timings_ms.append(plan.timings_ms)
+        self.chosen_sources.append(plan.chosen_source)
         candidates, scores = None, None
         if plan.candidates is not None:
             candidates = local_to_global_poses(plan.candidates, planner_input.scene.ego.pose)

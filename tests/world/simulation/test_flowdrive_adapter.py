@@ -27,6 +27,7 @@ def test_flowdrive_runs_in_closed_loop(reference_dir: Path) -> None:
     assert result.planner == "flowdrive" and np.all(np.isfinite(result.ego))
     assert len(planner.stage_timings_ms) == 2  # type: ignore[attr-defined]
     assert set(planner.stage_timings_ms[0]) >= {"features", "encode", "sample", "total"}  # type: ignore[attr-defined]
+    assert planner.chosen_sources == ["sampled", "sampled"]  # type: ignore[attr-defined]  # FlowDrive: its one sample
     plan = result.plans[0]
     assert np.allclose(plan.poses[0, :2], result.ego[0, :2], atol=1e-6)
     assert plan.time_s[0] == pytest.approx(0.0) and plan.poses.shape[1] == 3
@@ -89,4 +90,4 @@ def test_the_planner_keeps_the_core_stage_timings_of_every_step() -> None:
     np.testing.assert_array_equal(stage_series(planner.stage_timings_ms, ("total",))["total"], [40.0, 6.0, 40.0])
     assert set(series) == set(CORE_STAGES)
     run_scenario(scenario, planner, SimulationConfig(steps=1))  # initialize starts a new record
-    assert planner.stage_timings_ms == [TIMINGS[0]]
+    assert planner.stage_timings_ms == [TIMINGS[0]] and len(planner.chosen_sources) == 1
