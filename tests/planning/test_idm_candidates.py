@@ -63,6 +63,7 @@ def test_the_default_step_scores_the_samples_then_six_copies_then_fifteen_propos
     route = route_centerline(scene)
     expected = idm_candidates(scene, route, current_lane(scene, route), ON, CoreConfig().forecast)
     np.testing.assert_allclose(plan.candidates[36:], expected, atol=1e-12)
+    assert plan.candidate_sources == ("sampled",) * 30 + ("copy",) * 6 + ("idm",) * 15
 
 
 def test_the_proposal_horizon_must_be_the_cores() -> None:
