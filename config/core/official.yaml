@@ -1,8 +1,7 @@
 # The published FlowDrive* step (the released configuration of the official planner), one preset away from the
 # default: `flowdrive simulate --core official`, or `core@planner.flow_drive_star.core=official` in the devkit.
-# It starts from default.yaml and pins every setting that an ablation may change in the default (docs/results.md);
-# it equals CoreConfig.published() (the route copies, the IDM candidates, the braking forecasts and the 120 m
-# drivable area off).
+# It starts from default.yaml and pins every setting that an ablation may change in the default (docs/results.md,
+# "Pipeline changes"); while a pinned value equals the default, the two presets plan identically.
 defaults:
   - default
   - _self_

@@ -1,10 +1,10 @@
 """The planner-step settings: :class:`CoreConfig`, one YAML node (``config/core/default.yaml``) with the components'
 nodes nested.
 
-The defaults are the recommended step: the published FlowDrive* step plus the four settings that won their paired
-ablation on synthetic-val (``docs/results.md``): route-following copies, PDM-Closed's IDM proposals as candidates,
-braking forecasts and a drivable area that reaches as far as a fast plan. :meth:`CoreConfig.published` (and
-``config/core/official.yaml``) is the published step, those four off.
+The defaults are the published FlowDrive* step; a setting moves into them only after it wins a paired closed-loop
+ablation on synthetic-val that hurts no scenario type (``docs/results.md``). :meth:`CoreConfig.published` (and
+``config/core/official.yaml``) is the published step whatever the defaults become: the rule-based candidates (route
+copies, PDM-Closed's IDM proposals) off and the forecast PDM's (constant velocity, 50 m drivable area).
 """
 
 from __future__ import annotations
@@ -24,9 +24,6 @@ from flowdrive_planner.validation import check_fields, check_int, check_positive
 
 __all__ = ["CoreConfig"]
 
-# the scorer's forecast: braking agents keep braking; lanes within 120 m are drivable (a 4 s plan at 29 m/s)
-_FORECAST = ForecastConfig(decelerating_agents=True, drivable_radius_m=120.0)
-
 
 @dataclass(frozen=True)
 class CoreConfig:
@@ -41,13 +38,13 @@ class CoreConfig:
     require_route: bool = True  # no route lane in the map view: brake plan
     map_check_radius_m: float = 50.0  # [m]
     keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
-    route_copies: RouteCopyConfig = field(default_factory=lambda: RouteCopyConfig(num_copies=6))  # samples on the route
-    idm_candidates: IDMCandidateConfig = field(default_factory=lambda: IDMCandidateConfig(enabled=True))  # + PDM's 15
+    route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
+    idm_candidates: IDMCandidateConfig = field(default_factory=IDMCandidateConfig)  # PDM-Closed's proposals too
     brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=ScorerConfig)
-    forecast: ForecastConfig = field(default_factory=lambda: _FORECAST)
+    forecast: ForecastConfig = field(default_factory=ForecastConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)
@@ -75,8 +72,8 @@ class CoreConfig:
 
     @classmethod
     def published(cls, **changes: Any) -> CoreConfig:
-        """The published FlowDrive* step (``config/core/official.yaml``): the defaults without the route copies, the
-        IDM candidates, the braking forecasts and the wider drivable area; ``changes`` are further fields."""
+        """The published FlowDrive* step (``config/core/official.yaml``): no route copies, no IDM candidates, PDM's
+        forecast; ``changes`` are further fields. Equal to ``CoreConfig()`` while no ablation has changed a default."""
         values: Dict[str, Any] = {
             "route_copies": RouteCopyConfig(),
             "idm_candidates": IDMCandidateConfig(),

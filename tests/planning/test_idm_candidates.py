@@ -13,6 +13,7 @@ from flowdrive_planner.planning.idm_candidates import IDMCandidateConfig, idm_ca
 from flowdrive_planner.planning.idm_proposals import IDMProposalConfig
 from flowdrive_planner.planning.lanes import current_lane
 from flowdrive_planner.planning.pdm_closed import PdmClosedConfig, PdmClosedCore
+from flowdrive_planner.planning.route_copies import RouteCopyConfig
 from flowdrive_planner.scene import Scene
 from flowdrive_planner.scoring import ForecastConfig, route_centerline
 
@@ -54,14 +55,18 @@ def test_the_core_drives_an_idm_candidate_when_the_only_sample_collides() -> Non
     assert plan.candidate_sources == ("sampled",) + ("idm",) * 15 and plan.chosen_source == "idm"
 
 
-def test_the_default_step_scores_the_samples_then_six_copies_then_fifteen_proposals() -> None:
+def test_the_hybrid_step_scores_the_samples_then_six_copies_then_fifteen_proposals() -> None:
     scene = lead_vehicle_scene(ego_speed=8.0, lead_gap_m=25.0, lead_speed=2.0)
-    plan = FlowDriveCore(small_net(), CoreConfig(sampling=SamplingConfig(num_steps=2))).plan(
-        scene, torch.Generator().manual_seed(0)
+    hybrid = CoreConfig(
+        route_copies=RouteCopyConfig(num_copies=6),
+        idm_candidates=ON,
+        forecast=ForecastConfig(decelerating_agents=True, drivable_radius_m=120.0),
+        sampling=SamplingConfig(num_steps=2),
     )
+    plan = FlowDriveCore(small_net(), hybrid).plan(scene, torch.Generator().manual_seed(0))
     assert plan.candidates is not None and plan.candidates.shape == (30 + 6 + 15, 40, 3)
     route = route_centerline(scene)
-    expected = idm_candidates(scene, route, current_lane(scene, route), ON, CoreConfig().forecast)
+    expected = idm_candidates(scene, route, current_lane(scene, route), ON, hybrid.forecast)
     np.testing.assert_allclose(plan.candidates[36:], expected, atol=1e-12)
     assert plan.candidate_sources == ("sampled",) * 30 + ("copy",) * 6 + ("idm",) * 15
 

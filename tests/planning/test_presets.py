@@ -2,30 +2,22 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import pytest
 
 from flowdrive_planner.planning import CoreConfig
 from flowdrive_planner.planning.presets import compose_core_mapping, load_core_config
+from flowdrive_planner.planning.route_copies import RouteCopyConfig
 
 
 def test_default_preset_is_the_dataclass_default_and_official_is_the_published_step() -> None:
-    default, official = load_core_config("default"), load_core_config("official")
-    assert default == CoreConfig()
-    assert official == CoreConfig.published()
-    # they differ in exactly the four ablated settings (docs/results.md)
-    differing = [
-        item.name
-        for item in dataclasses.fields(CoreConfig)
-        if getattr(default, item.name) != getattr(official, item.name)
-    ]
-    assert differing == ["route_copies", "idm_candidates", "forecast"]
-    assert (official.route_copies.num_copies, default.route_copies.num_copies) == (0, 6)
-    assert not official.idm_candidates.enabled and default.idm_candidates.enabled
-    widened = dataclasses.replace(official.forecast, decelerating_agents=True, drivable_radius_m=120.0)
-    assert widened == default.forecast
+    assert load_core_config("default") == CoreConfig()
+    assert load_core_config("official") == CoreConfig.published()
+    # no ablation has moved a default yet: the two presets are the same step
+    assert load_core_config("official") == load_core_config("default")
+    changed = CoreConfig.published(route_copies=RouteCopyConfig(num_copies=6))
+    assert changed.route_copies.num_copies == 6 and not changed.idm_candidates.enabled
 
 
 def test_overrides_apply_last_with_types_and_interpolations_resolved() -> None:
