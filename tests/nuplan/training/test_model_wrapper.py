@@ -86,7 +86,11 @@ def test_training_forward_and_objective_give_our_trainers_loss(batch: Batch) -> 
     features = assemble_features(batch[0])
     config = types.SimpleNamespace(augmentation=AugmentationConfig(), loop=types.SimpleNamespace(time_sampling="grid"))
     trainer_stub = types.SimpleNamespace(
-        device=torch.device("cpu"), net=model.net, model=model.net, generator=reference_generator, config=config
+        device=torch.device("cpu"),
+        net=model.net,
+        model=model.net,
+        streams=types.SimpleNamespace(generator=reference_generator),
+        config=config,
     )
     training_batch = TrainingBatch(features, _future(batch), ("a", "b", "c"), torch.arange(3))
     expected = Trainer.loss(trainer_stub, training_batch)  # type: ignore[arg-type]
