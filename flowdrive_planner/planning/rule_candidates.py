@@ -41,11 +41,6 @@ class RuleCandidates:
     forecast: ForecastConfig = field(default_factory=ForecastConfig)
     brake: Optional[FallbackConfig] = None
 
-    @property
-    def enabled(self) -> bool:
-        """Whether any rule-based candidate is added."""
-        return self.copies.enabled or self.idm.enabled or self.brake is not None
-
 
 def with_rule_candidates(
     candidates: np.ndarray,
