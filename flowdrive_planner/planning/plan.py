@@ -100,12 +100,14 @@ class Plan:
     @property
     def chosen_source(self) -> str:
         """What was driven: ``fallback``, ``emergency_brake``, or the source label of the chosen candidate
-        (``unknown`` without labels)."""
+        (``unknown`` without labels or without a chosen candidate)."""
         if self.fallback:
             return "fallback"
-        if self.emergency_brake or self.chosen_index is None:
+        if self.emergency_brake:
             return "emergency_brake"
-        return self.candidate_sources[self.chosen_index] if self.candidate_sources else "unknown"
+        if self.chosen_index is None or not self.candidate_sources:
+            return "unknown"
+        return self.candidate_sources[self.chosen_index]
 
     @property
     def horizon_s(self) -> float:
