@@ -72,6 +72,7 @@ scorer:
   max_overspeed_mps: 2.23             # [m/s] mean overspeed at which the speed-limit term reaches 0
   emergency_brake_time_s: 2.0         # [s] brake if the best candidate collides this soon ...
   emergency_brake_max_speed_mps: 5.0  # [m/s] ... and ego is at most this fast
+  driven_comfort: false               # comfort also checks the closed-loop metric on the drive so far + candidate
   comfort:                            # the six nuPlan comfort bounds (+ yaw rate)
     min_lon_acceleration: -4.05       # [m/s^2]
     max_lon_acceleration: 2.4         # [m/s^2]

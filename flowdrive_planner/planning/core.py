@@ -118,8 +118,9 @@ class FlowDriveCore:
         scorer: step 5 (default :class:`PdmCandidateScorer` with ``config.scorer/forecast/tracker``).
         device: where the network runs (default: the device of its parameters).
 
-    The core keeps the obstacles ego has overlapped across calls (PDM ignores them from then on) and the budget
-    guard's level (:attr:`budget`); call :meth:`reset` before a new scenario.
+    The core keeps the obstacles ego has overlapped across calls (PDM ignores them from then on), the time of the
+    run's first step (:attr:`run_start_s`, for ``scorer.driven_comfort``) and the budget guard's level
+    (:attr:`budget`); call :meth:`reset` before a new scenario.
 
     Raises:
         ValueError: ``config.budget`` is on with a sampler that is not a :class:`FlowSampler` (the guard degrades
@@ -153,6 +154,7 @@ class FlowDriveCore:
         self.device = torch.device(device) if device is not None else _network_device(net)
         self.collided: FrozenSet[str] = frozenset()
         self.previous: Optional[DrivenPlan] = None  # the last returned plan (kept with keep_previous_plan)
+        self.run_start_s: Optional[float] = None  # [s] scene time of the first step since reset (driven comfort)
         self.budget = BudgetGuard(self.config.budget)
         self.rules = RuleCandidates(
             self.config.route_copies,
@@ -189,10 +191,11 @@ class FlowDriveCore:
         return cls(net.to(device), config, device=device, **components)
 
     def reset(self) -> None:
-        """Forget the obstacles collided with so far and the previous plan, and go back to budget level 0 (call at
-        the start of a scenario)."""
+        """Forget the obstacles collided with so far, the previous plan and the run's start time, and go back to
+        budget level 0 (call at the start of a scenario)."""
         self.collided = frozenset()
         self.previous = None
+        self.run_start_s = None
         self.budget.reset()
 
     @property
@@ -208,6 +211,8 @@ class FlowDriveCore:
         if not isinstance(scene, Scene):
             raise ValueError(f"FlowDriveCore.plan: scene: expected a Scene, got {type(scene).__name__}")
         start = time.perf_counter()
+        if self.run_start_s is None:
+            self.run_start_s = float(scene.ego.time_s[-1])
         progress = _Progress(budget_level=self.budget.level)
         try:
             plan = self._plan(scene, generator, progress)
@@ -277,7 +282,7 @@ class FlowDriveCore:
         if scored:
             with timer("score"):
                 centerline = None if progress.route is None else progress.route.points
-                outcome = self.scorer(scene, candidates, centerline, self.collided)
+                outcome = self.scorer(scene, candidates, centerline, self.collided, self.run_start_s)
                 progress.outcome = outcome
                 self.collided = outcome.collided
             for name, value in outcome.timings_ms.items():

@@ -58,6 +58,11 @@ class CoreConfig:
                 f"CoreConfig.dt_s: expected postprocess.dt_s and forecast.dt equal to {self.dt_s}, got "
                 f"{self.postprocess.dt_s} and {self.forecast.dt}"
             )
+        if self.scorer.driven_comfort and self.horizon_steps < 15:
+            raise ValueError(
+                f"CoreConfig.scorer.driven_comfort: expected horizon_steps >= 15 (the closed-loop comfort filters "
+                f"span 15 frames), got {self.horizon_steps}"
+            )
         proposals = self.idm_candidates.proposals
         if proposals.proposal_steps != self.horizon_steps or abs(proposals.dt_s - self.dt_s) > 1e-12:
             raise ValueError(

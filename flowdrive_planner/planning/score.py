@@ -16,6 +16,7 @@ from flowdrive_planner.scoring import (
     TrackerConfig,
     build_scoring_context,
     candidate_reference_poses,
+    driven_history,
     score_candidates,
     simulate,
 )
@@ -41,7 +42,8 @@ class ScoringOutcome:
 
 
 class CandidateScorer(Protocol):
-    """``scorer(scene, local_poses [K, T, 3], centerline [P, 2] or None, previously_collided) -> ScoringOutcome``."""
+    """``scorer(scene, local_poses [K, T, 3], centerline [P, 2] or None, previously_collided, run_start_s)
+    -> ScoringOutcome``."""
 
     def __call__(
         self,
@@ -49,8 +51,10 @@ class CandidateScorer(Protocol):
         local_poses: np.ndarray,
         centerline: Optional[np.ndarray],
         previously_collided: FrozenSet[str],
+        run_start_s: Optional[float] = None,
     ) -> ScoringOutcome:
-        """Score the candidates (ego frame, ``dt`` apart, the current pose excluded)."""
+        """Score the candidates (ego frame, ``dt`` apart, the current pose excluded); ``run_start_s`` [s] is the
+        time of the run's first planning step (None: unknown)."""
         ...
 
 
@@ -72,8 +76,10 @@ class PdmCandidateScorer:
         local_poses: np.ndarray,
         centerline: Optional[np.ndarray],
         previously_collided: FrozenSet[str],
+        run_start_s: Optional[float] = None,
     ) -> ScoringOutcome:
-        """See :class:`CandidateScorer`; ``centerline=None`` lets the context compute it from the route."""
+        """See :class:`CandidateScorer`; ``centerline=None`` lets the context compute it from the route. With
+        ``scorer.driven_comfort`` and a ``run_start_s``, comfort also covers the drive since then."""
         start = time.perf_counter()
         context, collided = build_scoring_context(scene, self.forecast, centerline, previously_collided)
         timings = {"context": _elapsed_ms(start)}
@@ -82,6 +88,9 @@ class PdmCandidateScorer:
         states = simulate(reference, context.ego_state, context.vehicle, context.dt, self.tracker)
         timings["track"] = _elapsed_ms(start)
         start = time.perf_counter()
-        result = score_candidates(states, context, self.scorer)
+        driven = None
+        if self.scorer.driven_comfort and run_start_s is not None:
+            driven = driven_history(scene.ego, run_start_s, context.dt)
+        result = score_candidates(states, context, self.scorer, driven)
         timings["metrics"] = _elapsed_ms(start)
         return ScoringOutcome(result, states, collided, timings)

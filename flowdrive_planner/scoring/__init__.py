@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from flowdrive_planner.scoring.centerline import RouteCenterline, route_centerline
 from flowdrive_planner.scoring.context import DrivableArea, ObstacleForecast, RedLights, ScoringContext
+from flowdrive_planner.scoring.driven_comfort import DrivenHistory, driven_history
 from flowdrive_planner.scoring.forecast import ForecastConfig, build_scoring_context
 from flowdrive_planner.scoring.scorer import MetricBreakdown, ScorerConfig, ScoreResult, score_candidates
 from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
@@ -18,6 +19,7 @@ from flowdrive_planner.state_index import StateIndex
 __all__ = [
     "BoxPoint",
     "DrivableArea",
+    "DrivenHistory",
     "ForecastConfig",
     "MetricBreakdown",
     "ObstacleForecast",
@@ -30,6 +32,7 @@ __all__ = [
     "TrackerConfig",
     "build_scoring_context",
     "candidate_reference_poses",
+    "driven_history",
     "ego_box_coords",
     "route_centerline",
     "score_candidates",

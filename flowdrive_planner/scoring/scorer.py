@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass, field
-from typing import Any, Dict, Literal, Mapping, Tuple
+from typing import Any, Dict, Literal, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from flowdrive_planner.scoring.collisions import (
 )
 from flowdrive_planner.scoring.comfort import ComfortBounds, comfort_checks
 from flowdrive_planner.scoring.context import ScoringContext
+from flowdrive_planner.scoring.driven_comfort import DrivenHistory, driven_comfort
 from flowdrive_planner.scoring.metrics import EgoArea
 from flowdrive_planner.scoring.states import ego_box_coords, speeds
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS
@@ -63,6 +64,7 @@ class ScorerConfig:
     emergency_brake_time_s: float = 2.0  # [s] brake when the best candidate collides this soon ...
     emergency_brake_max_speed_mps: float = 5.0  # [m/s] ... and ego is at most this fast
     comfort: ComfortBounds = field(default_factory=ComfortBounds)
+    driven_comfort: bool = False  # C also needs the closed-loop metric's bounds on the drive so far + the candidate
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -113,6 +115,8 @@ class MetricBreakdown:
         red_light_compliance: RL in {0, 1} (weighted in the default mode only).
         time_to_at_fault_collision_s, time_to_ttc_infraction_s: [s], ``inf`` if none.
         ego_areas: ``[K, T+1, 3]`` flags (:class:`~flowdrive_planner.scoring.metrics.EgoArea`).
+        driven_comfortable: ``[K]`` the closed-loop comfort of the drive so far joined to each candidate
+            (:mod:`~flowdrive_planner.scoring.driven_comfort`), folded into ``comfortable``; None when not checked.
     """
 
     no_at_fault_collision: np.ndarray
@@ -129,6 +133,7 @@ class MetricBreakdown:
     time_to_at_fault_collision_s: np.ndarray
     time_to_ttc_infraction_s: np.ndarray
     ego_areas: np.ndarray
+    driven_comfortable: Optional[np.ndarray] = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,8 +152,16 @@ class ScoreResult:
     collisions: CollisionResult
 
 
-def score_candidates(states: np.ndarray, context: ScoringContext, config: ScorerConfig = ScorerConfig()) -> ScoreResult:
+def score_candidates(
+    states: np.ndarray,
+    context: ScoringContext,
+    config: ScorerConfig = ScorerConfig(),
+    driven: Optional[DrivenHistory] = None,
+) -> ScoreResult:
     """Score simulated candidates ``states`` ``[K, T+1, 11]`` (row 0 = now, step ``context.dt``).
+
+    With ``config.driven_comfort`` and a ``driven`` history, a candidate is comfortable only if joining it to the
+    drive so far also keeps the closed-loop comfort metric in its bounds.
 
     Raises:
         ValueError: on a bad shape, non-finite states, or a forecast shorter than ``T + 1 + max TTC offset``.
@@ -194,6 +207,13 @@ def score_candidates(states: np.ndarray, context: ScoringContext, config: Scorer
     )
     checks = comfort_checks(states, context.dt, config.comfort)
     comfortable = np.asarray(checks.all(axis=-1), dtype=np.float64)
+    driven_ok = None
+    if config.driven_comfort and driven is not None:
+        rear_axle_to_center = context.vehicle.rear_axle_to_center
+        driven_ok = driven_comfort(
+            driven.states, states, context.dt, rear_axle_to_center, driven.starts_run, config.comfort
+        )
+        comfortable = comfortable * driven_ok
     speed_limit = metrics.speed_limit_compliance(states, areas.center_limit_mps, config.max_overspeed_mps)
     red_light = metrics.red_light_compliance(coords, context.red_lights)
 
@@ -232,5 +252,6 @@ def score_candidates(states: np.ndarray, context: ScoringContext, config: Scorer
         time_to_at_fault_collision_s=time_to_collision_s,
         time_to_ttc_infraction_s=ttc.first_step * context.dt,
         ego_areas=flags,
+        driven_comfortable=driven_ok,
     )
     return ScoreResult(scores, breakdown, best_index, emergency_brake, collisions)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from pathlib import Path
@@ -14,7 +15,14 @@ import torch
 from flowdrive_planner.features import FlowDriveFeatures, StateNormalizer, build_features
 from flowdrive_planner.geometry import local_to_global_poses
 from flowdrive_planner.model import save_checkpoint
-from flowdrive_planner.planning import CoreConfig, FlowDriveCore, Plan, PostprocessConfig, ScoringOutcome
+from flowdrive_planner.planning import (
+    CoreConfig,
+    FlowDriveCore,
+    PdmCandidateScorer,
+    Plan,
+    PostprocessConfig,
+    ScoringOutcome,
+)
 from flowdrive_planner.planning.candidates import FlowSampler, SamplingConfig, decode_candidates
 from flowdrive_planner.planning.stages import CORE_STAGES
 from flowdrive_planner.scene import MapView, Scene, StaticObjects, StaticObjectType
@@ -218,7 +226,11 @@ def test_missing_route_gives_a_brake_plan_along_the_current_lane(caplog: pytest.
 
 def test_component_exceptions_become_fallbacks(caplog: pytest.LogCaptureFixture) -> None:
     def broken_scorer(
-        scene: Scene, local_poses: np.ndarray, centerline: Optional[np.ndarray], previously_collided: FrozenSet[str]
+        scene: Scene,
+        local_poses: np.ndarray,
+        centerline: Optional[np.ndarray],
+        previously_collided: FrozenSet[str],
+        run_start_s: Optional[float] = None,
     ) -> ScoringOutcome:
         raise RuntimeError("scorer exploded")
 
@@ -305,3 +317,53 @@ def test_config_round_trip_and_errors() -> None:
         CoreConfig(dt_s=0.2)
     with pytest.raises(ValueError, match="normalized: expected a tensor of shape"):
         decode_candidates(torch.zeros(3, 2), StateNormalizer())
+
+
+def shifted(scene: Scene, seconds: float) -> Scene:
+    """``scene`` with every ego timestamp ``seconds`` later (the same drive, one planning step on)."""
+    ego = scene.ego
+    moved = type(ego)(
+        time_s=np.asarray(ego.time_s) + seconds,
+        rear_axle=ego.rear_axle,
+        velocity=ego.velocity,
+        acceleration=ego.acceleration,
+        vehicle=ego.vehicle,
+    )
+    return Scene(ego=moved, agents=scene.agents, map=scene.map, route_roadblock_ids=scene.route_roadblock_ids)
+
+
+def test_the_scorer_gets_the_time_of_the_runs_first_step_until_reset() -> None:
+    seen: List[Optional[float]] = []
+    inner = PdmCandidateScorer(PUBLISHED.scorer, PUBLISHED.forecast, PUBLISHED.tracker)
+
+    def recording(
+        scene: Scene,
+        local_poses: np.ndarray,
+        centerline: Optional[np.ndarray],
+        previously_collided: FrozenSet[str],
+        run_start_s: Optional[float] = None,
+    ) -> ScoringOutcome:
+        seen.append(run_start_s)
+        return inner(scene, local_poses, centerline, previously_collided, run_start_s)
+
+    local = np.stack([profile(np.full(T, 8.0))] * 2)
+    core = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(local), scorer=recording)
+    scene = lead_vehicle_scene()
+    for seconds in (0.0, 0.1, 0.2):
+        core.plan(shifted(scene, seconds))
+    core.reset()
+    core.plan(shifted(scene, 0.3))
+    assert seen == [0.0, 0.0, 0.0, pytest.approx(0.3)]
+
+
+def test_driven_comfort_reaches_the_plan_metrics_only_when_on() -> None:
+    local = np.stack([profile(np.full(T, 8.0))] * 2)
+    scene = lead_vehicle_scene()
+    off = FlowDriveCore(small_net(), PUBLISHED, sampler=fixed_sampler(local)).plan(scene)
+    on_config = dataclasses.replace(PUBLISHED, scorer=dataclasses.replace(PUBLISHED.scorer, driven_comfort=True))
+    on = FlowDriveCore(small_net(), on_config, sampler=fixed_sampler(local)).plan(scene)
+    assert off.metrics is not None and off.metrics.driven_comfortable is None
+    assert on.metrics is not None and on.metrics.driven_comfortable is not None
+    assert on.metrics.driven_comfortable.tolist() == [True, True]  # steady 8 m/s after steady 8 m/s
+    with pytest.raises(ValueError, match="driven_comfort: expected horizon_steps >= 15"):
+        CoreConfig.from_dict({"horizon_steps": 10, "scorer": {"driven_comfort": True}})

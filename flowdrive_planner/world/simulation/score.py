@@ -28,7 +28,8 @@ from shapely.geometry import LineString
 from flowdrive_planner.boxes import box_corners, boxes_overlap
 from flowdrive_planner.scene import AgentType, VehicleParameters
 from flowdrive_planner.scoring.collisions import CollisionType
-from flowdrive_planner.scoring.comfort import ComfortBounds, savgol_smooth
+from flowdrive_planner.scoring.comfort import ComfortBounds
+from flowdrive_planner.scoring.driven_comfort import closed_loop_comfort
 from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
 from flowdrive_planner.state_index import StateIndex
 from flowdrive_planner.world.simulation.closed_loop import SimulationResult
@@ -254,27 +255,8 @@ def _comfort(
     result: SimulationResult, vehicle: VehicleParameters, bounds: ComfortBounds
 ) -> Tuple[float, Optional[int]]:
     """1 when every comfort bound holds at every frame, else 0 and the first frame outside one."""
-    ego = result.ego
     dt = float(np.mean(np.diff(result.time_s)))
-    omega = ego[:, StateIndex.ANGULAR_VELOCITY]
-    alpha = ego[:, StateIndex.ANGULAR_ACCELERATION]
-    ax = ego[:, StateIndex.ACCELERATION_X] - omega**2 * vehicle.rear_axle_to_center
-    ay = ego[:, StateIndex.ACCELERATION_Y] + alpha * vehicle.rear_axle_to_center
-    heading = np.unwrap(ego[:, StateIndex.HEADING])
-    lon = savgol_smooth(ax, 8, 2)
-    lat = savgol_smooth(ay, 8, 2)
-    jerk = savgol_smooth(savgol_smooth(np.hypot(ax, ay), 8, 2), 15, 2, 1, dt)
-    lon_jerk = savgol_smooth(lon, 15, 2, 1, dt)
-    yaw_rate = savgol_smooth(heading, 15, 2, 1, dt)
-    yaw_acc = savgol_smooth(heading, 15, 3, 2, dt)
-    inside = (
-        ((lon > bounds.min_lon_acceleration) & (lon < bounds.max_lon_acceleration))
-        & (np.abs(lat) < bounds.max_abs_lat_acceleration)
-        & (np.abs(jerk) < bounds.max_abs_jerk)
-        & (np.abs(lon_jerk) < bounds.max_abs_lon_jerk)
-        & (np.abs(yaw_rate) < bounds.max_abs_yaw_rate)
-        & (np.abs(yaw_acc) < bounds.max_abs_yaw_acceleration)
-    )  # [F]
+    inside = closed_loop_comfort(result.ego, dt, vehicle.rear_axle_to_center, bounds)  # [F]
     return (1.0, None) if np.all(inside) else (0.0, int(np.argmin(inside)))
 
 
