@@ -13,8 +13,11 @@ say what each value must be:
   each item an ``X``;
 - ``Dict[str, X]`` / ``Mapping[str, X]``: a mapping; ``Any``: anything.
 
-Absent keys take the field defaults. Every error is a ``ValueError`` that names the dotted path
-(``CoreConfig.sampling.num_steps``), what was expected and what arrived; an unknown key names the allowed keys.
+Absent keys take the field defaults. A nested mapping fills in the enclosing field's default, not the nested
+dataclass's own: where ``CoreConfig.forecast`` defaults to ``ForecastConfig(decelerating_agents=True)``,
+``{"forecast": {"hold_steps": 3}}`` keeps ``decelerating_agents=True``. Every error is a ``ValueError`` that names
+the dotted path (``CoreConfig.sampling.num_steps``), what was expected and what arrived; an unknown key names the
+allowed keys.
 Callers convert OmegaConf nodes with ``OmegaConf.to_container(node, resolve=True)``; a ``DictConfig`` / ``ListConfig``
 is accepted as it is too (a mapping / a sequence; interpolations resolve on access).
 
@@ -195,8 +198,39 @@ def from_mapping(config_type: Type[T], values: Mapping[str, Any], path: str = ""
     if unknown:
         raise ValueError(f"{path}: unknown keys {unknown}; expected a subset of {sorted(fields)}")
     hints = _field_types(config_type)
-    arguments = {name: _convert(f"{path}.{name}", hints[name], value) for name, value in values.items()}
+    arguments = {
+        name: _convert(f"{path}.{name}", hints[name], _onto_field_default(fields[name], hints[name], value))
+        for name, value in values.items()
+    }
     return config_type(**arguments)
+
+
+def _merged(base: Mapping[str, Any], update: Mapping[str, Any]) -> Dict[str, Any]:
+    """``base`` with ``update``'s keys replaced, nested mappings merged key by key."""
+    merged = dict(base)
+    for key, value in update.items():
+        below = merged.get(key)
+        merged[key] = _merged(below, value) if isinstance(below, dict) and isinstance(value, Mapping) else value
+    return merged
+
+
+def _onto_field_default(item: dataclasses.Field, hint: Any, value: Any) -> Any:  # type: ignore[type-arg]
+    """A mapping given for a field whose default is a dataclass instance, merged onto that default (the enclosing
+    class's choice, which may differ from the nested class's own defaults); ``None`` for a (non-optional) dataclass
+    field is that default; any other value as it is."""
+    if value is None and isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        value = {}
+    if not isinstance(value, Mapping):
+        return value
+    if item.default_factory is not dataclasses.MISSING:
+        default = item.default_factory()
+    elif item.default is not dataclasses.MISSING:
+        default = item.default
+    else:
+        return value
+    if not (dataclasses.is_dataclass(default) and not isinstance(default, type)):
+        return value
+    return _merged(to_mapping(default), value)
 
 
 def _plain_value(value: Any) -> Any:

@@ -69,6 +69,28 @@ def test_nested_mappings_build_frozen_dataclasses_with_converted_values() -> Non
     assert from_mapping(Outer, {"limit": None}).limit is None
 
 
+@dataclass(frozen=True)
+class Middle:
+    inner: Inner = field(default_factory=lambda: Inner(size=7, name="b"))  # not Inner's own defaults
+
+
+@dataclass(frozen=True)
+class Top:
+    middle: Middle = field(default_factory=lambda: Middle(Inner(size=9, scale=4.0)))
+    spare: Optional[Inner] = None
+
+
+def test_a_partial_nested_mapping_fills_in_the_enclosing_fields_default() -> None:
+    assert from_mapping(Middle, {"inner": {"scale": 2.0}}).inner == Inner(7, 2.0, "b")
+    assert from_mapping(Middle, {"inner": None}) == Middle()  # an empty node: the field's default
+    assert from_mapping(Top, {"middle": {"inner": {"name": "b"}}}).middle.inner == Inner(9, 4.0, "b")  # two levels
+    assert from_mapping(Top, {"middle": {}}) == Top()
+    assert from_mapping(Top, {"spare": None}).spare is None  # an optional dataclass keeps its None
+    assert from_mapping(Top, {"spare": {"size": 2}}).spare == Inner(2, 0.5, "a")  # no dataclass default: Inner's
+    with pytest.raises(ValueError, match=r"Middle.inner: unknown keys \['sise'\]"):
+        from_mapping(Middle, {"inner": {"sise": 2}})
+
+
 def test_to_mapping_is_the_inverse() -> None:
     value = Outer(Inner(2, 1.5, "b"), True, 3.0, (1.0, 2.0), (5, 6), ["n"], {"t": 0.5}, Colour.GREEN, None, "y")
     plain = to_mapping(value)
