@@ -214,7 +214,7 @@ def _merged(base: Mapping[str, Any], update: Mapping[str, Any]) -> Dict[str, Any
     return merged
 
 
-def _onto_field_default(item: dataclasses.Field, hint: Any, value: Any) -> Any:  # type: ignore[type-arg]
+def _onto_field_default(item: dataclasses.Field, hint: Any, value: Any) -> Any:
     """A mapping given for a field whose default is a dataclass instance, merged onto that default (the enclosing
     class's choice, which may differ from the nested class's own defaults); ``None`` for a (non-optional) dataclass
     field is that default; any other value as it is."""
