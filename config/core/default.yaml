@@ -1,4 +1,5 @@
-# FlowDriveCore: one planning step (flowdrive_planner.planning.CoreConfig). Defaults = FlowDrive* as published.
+# FlowDriveCore: one planning step (flowdrive_planner.planning.CoreConfig). Defaults = the hybrid step (docs/results.md);
+# the published FlowDrive* step is core=official.
 # Load with CoreConfig.from_dict(OmegaConf.to_container(cfg, resolve=True)); every field of the dataclasses is listed
 # here. The time step is set once, by dt_s: postprocess.dt_s and forecast.dt interpolate it (relative interpolations,
 # so they also follow it when this file is composed elsewhere, e.g. at planner.<name>.core).
@@ -13,11 +14,11 @@ map_check_radius_m: 50.0              # [m]
 keep_previous_plan: false             # offer the last returned plan, re-timed to now, as candidate 0 (scored modes)
 brake_candidate: false                # also score the fallback brake plan, as the last candidate (scored modes)
 idm_candidates:                       # PDM-Closed's IDM proposals scored beside the samples (planning/idm_candidates.py)
-  enabled: false                      # append them after the sampled candidates and the route copies
+  enabled: true                       # append them after the sampled candidates and the route copies
   proposals:                          # as planning.IDMProposalConfig (PDM-Closed's values)
     speed_limit_fractions: [0.2, 0.4, 0.6, 0.8, 1.0]  # [-] target speeds / the current lane's speed limit
     fallback_speed_limit_mps: 15.0    # [m/s] where the lane has no limit
-    lateral_offsets_m: [0.0, -1.0, 1.0]  # [m] offsets of the route centreline (+ = left); K = 5 x 3 = 15
+    lateral_offsets_m: [0.0]          # [m] offsets of the route centreline (+ = left); PDM-Closed: [0, -1, 1], K = 15
     min_gap_m: 1.0                    # [m] IDM s0
     headway_s: 1.5                    # [s] IDM T
     accel_max_mps2: 1.5               # [m/s^2]
@@ -28,7 +29,7 @@ idm_candidates:                       # PDM-Closed's IDM proposals scored beside
     dt_s: ${...dt_s}                  # [s] = the top-level dt_s
     leader_refresh_steps: 2           # [steps] the leader is recomputed every this many steps
 route_copies:                         # sampled speed profiles driven along the route centreline (planning/route_copies.py)
-  num_copies: 0                       # copies added after the sampled candidates (0: off), spread over the distance rank
+  num_copies: 6                       # copies added after the sampled candidates (0: off), spread over the distance rank
   blend_time_s: 2.0                   # [s] ego's lateral offset and heading error vanish over the distance of this time
   min_blend_m: 5.0                    # [m] ... or of this distance, whichever is longer
   max_offset_m: 3.0                   # [m] ego farther from the centreline: no copies
@@ -72,7 +73,7 @@ scorer:
   max_overspeed_mps: 2.23             # [m/s] mean overspeed at which the speed-limit term reaches 0
   emergency_brake_time_s: 2.0         # [s] brake if the best candidate collides this soon ...
   emergency_brake_max_speed_mps: 5.0  # [m/s] ... and ego is at most this fast
-  driven_comfort: false               # comfort also checks the closed-loop metric on the drive so far + candidate
+  driven_comfort: true                # comfort also checks the closed-loop metric on the drive so far + candidate
   comfort:                            # the six nuPlan comfort bounds (+ yaw rate)
     min_lon_acceleration: -4.05       # [m/s^2]
     max_lon_acceleration: 2.4         # [m/s^2]
@@ -93,8 +94,8 @@ forecast:
   stopped_speed_mps: 0.05             # [m/s] slower agents count as stopped
   dt: ${..dt_s}                       # [s] = the top-level dt_s
   centerline_fallback_m: 100.0        # [m] straight centreline ahead of ego when there is no route
-  drivable_radius_m: null             # [m] lanes this near the ego box centre are drivable (null: map_radius_m)
-  decelerating_agents: false          # braking agents keep their deceleration until they stop (PDM: constant velocity)
+  drivable_radius_m: 120.0            # [m] lanes this near the ego box centre are drivable (null: map_radius_m)
+  decelerating_agents: true           # braking agents keep their deceleration until they stop (PDM: constant velocity)
   deceleration_window_s: 0.5          # [s] history span the deceleration is measured over
   min_deceleration_mps2: 0.3          # [m/s^2] slower decelerations count as constant velocity
 tracker:                              # LQR + kinematic bicycle (PDM's parameters)

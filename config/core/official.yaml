@@ -9,6 +9,8 @@ keep_previous_plan: false
 brake_candidate: false
 idm_candidates:
   enabled: false
+  proposals:
+    lateral_offsets_m: [0.0, -1.0, 1.0]
 route_copies:
   num_copies: 0
 sampling:                             # schedule stays the default's (uniform; imported official weights want official)

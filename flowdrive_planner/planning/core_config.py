@@ -1,14 +1,17 @@
 """The planner-step settings: :class:`CoreConfig`, one YAML node (``config/core/default.yaml``) with the components'
 nodes nested.
 
-The defaults are the published FlowDrive* step; a setting moves into them only after it wins a paired closed-loop
-ablation on synthetic-val that hurts no scenario type (``docs/results.md``). :meth:`CoreConfig.published` (and
-``config/core/official.yaml``) is the published step whatever the defaults become: the rule-based candidates (route
-copies, PDM-Closed's IDM proposals) off and the forecast PDM's (constant velocity, 50 m drivable area).
+A setting moves into the defaults only after it wins a paired closed-loop ablation on synthetic-val that hurts no
+scenario type (``docs/results.md``). The defaults are the **hybrid step**: the published FlowDrive* candidates plus
+6 route copies and PDM-Closed's IDM proposals on the route centreline (offset 0 only), scored with braking forecasts,
+a 120 m drivable area and the driven comfort check. :meth:`CoreConfig.published` (and ``config/core/official.yaml``)
+is the published step: no rule-based candidates, PDM's forecast (constant velocity, 50 m drivable area) and PDM's
+comfort check alone.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Dict, Mapping
 
@@ -25,6 +28,23 @@ from flowdrive_planner.validation import check_fields, check_int, check_positive
 __all__ = ["CoreConfig"]
 
 
+def _hybrid_route_copies() -> RouteCopyConfig:
+    return RouteCopyConfig(num_copies=6)
+
+
+def _hybrid_idm_candidates() -> IDMCandidateConfig:
+    proposals = dataclasses.replace(IDMCandidateConfig().proposals, lateral_offsets_m=(0.0,))
+    return IDMCandidateConfig(enabled=True, proposals=proposals)
+
+
+def _hybrid_scorer() -> ScorerConfig:
+    return ScorerConfig(driven_comfort=True)
+
+
+def _hybrid_forecast() -> ForecastConfig:
+    return ForecastConfig(drivable_radius_m=120.0, decelerating_agents=True)
+
+
 @dataclass(frozen=True)
 class CoreConfig:
     """Planner-step settings, one YAML node with the components' nodes nested (units in the comments)."""
@@ -38,13 +58,13 @@ class CoreConfig:
     require_route: bool = True  # no route lane in the map view: brake plan
     map_check_radius_m: float = 50.0  # [m]
     keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
-    route_copies: RouteCopyConfig = field(default_factory=RouteCopyConfig)  # learned speed on the route centreline
-    idm_candidates: IDMCandidateConfig = field(default_factory=IDMCandidateConfig)  # PDM-Closed's proposals too
+    route_copies: RouteCopyConfig = field(default_factory=_hybrid_route_copies)  # 6 sampled speeds on the route
+    idm_candidates: IDMCandidateConfig = field(default_factory=_hybrid_idm_candidates)  # PDM-Closed's, offset 0
     brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
-    scorer: ScorerConfig = field(default_factory=ScorerConfig)
-    forecast: ForecastConfig = field(default_factory=ForecastConfig)
+    scorer: ScorerConfig = field(default_factory=_hybrid_scorer)  # + driven comfort
+    forecast: ForecastConfig = field(default_factory=_hybrid_forecast)  # braking agents, 120 m drivable area
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)
@@ -78,11 +98,12 @@ class CoreConfig:
     @classmethod
     def published(cls, **changes: Any) -> CoreConfig:
         """The published FlowDrive* step (``config/core/official.yaml``): no route copies, no IDM candidates, PDM's
-        forecast; ``changes`` are further fields. Equal to ``CoreConfig()`` while no ablation has changed a default."""
+        forecast and comfort check; ``changes`` are further fields."""
         values: Dict[str, Any] = {
             "route_copies": RouteCopyConfig(),
             "idm_candidates": IDMCandidateConfig(),
             "forecast": ForecastConfig(),
+            "scorer": ScorerConfig(),
         }
         values.update(changes)
         return cls(**values)

@@ -55,7 +55,8 @@ def test_a_recorded_flowdrive_star_frame_renders_with_scored_candidates(referenc
     write_record(record_path(tmp_path, scenario.token), record_from_result(result, scenario))
     record = read_record(record_path(tmp_path, scenario.token))
     assert record.candidates is not None and record.candidate_scores is not None
-    assert record.candidate_scores.shape == record.candidates.shape[:2] == (2, 30)
+    # the default (hybrid) step: 30 samples + 6 route copies + 5 IDM proposals
+    assert record.candidate_scores.shape == record.candidates.shape[:2] == (2, 30 + 6 + 5)
     assert np.all((record.candidate_scores >= 0.0) & (record.candidate_scores <= 1.0))
     png = tmp_path / "star.png"
     argv = ["render", "--record", str(tmp_path), "--token", scenario.token, "--time", "0.1", "--output", str(png)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -14,8 +15,19 @@ from flowdrive_planner.planning.route_copies import RouteCopyConfig
 def test_default_preset_is_the_dataclass_default_and_official_is_the_published_step() -> None:
     assert load_core_config("default") == CoreConfig()
     assert load_core_config("official") == CoreConfig.published()
-    # no ablation has moved a default yet: the two presets are the same step
-    assert load_core_config("official") == load_core_config("default")
+    default, official = CoreConfig(), CoreConfig.published()
+    differing = {
+        item.name
+        for item in dataclasses.fields(CoreConfig)
+        if getattr(default, item.name) != getattr(official, item.name)
+    }
+    assert differing == {"route_copies", "idm_candidates", "scorer", "forecast"}  # the ablations that won (results.md)
+    assert (default.route_copies.num_copies, official.route_copies.num_copies) == (6, 0)
+    assert default.idm_candidates.enabled and not official.idm_candidates.enabled
+    assert default.idm_candidates.proposals.lateral_offsets_m == (0.0,)
+    assert official.idm_candidates.proposals.lateral_offsets_m == (0.0, -1.0, 1.0)  # PDM-Closed's
+    assert default.scorer == dataclasses.replace(official.scorer, driven_comfort=True)
+    assert default.forecast == dataclasses.replace(official.forecast, drivable_radius_m=120.0, decelerating_agents=True)
     changed = CoreConfig.published(route_copies=RouteCopyConfig(num_copies=6))
     assert changed.route_copies.num_copies == 6 and not changed.idm_candidates.enabled
 
