@@ -31,3 +31,4 @@ scorer:
 forecast:
   drivable_radius_m: null
   decelerating_agents: false
+  map_drivable_area: false

@@ -109,12 +109,16 @@ class DrivableArea:
         polygons: ``D`` shapely polygons.
         on_route: ``[D]`` True for the lanes and connectors of the route (driving-direction metric).
         speed_limit_mps: ``[D]`` speed limit [m/s]; NaN where the map has none (car parks, unknown).
+        surface: further drivable polygons that are not lanes (the map's roadblock, intersection and car-park
+            areas, ``forecast.map_drivable_area``): a corner inside one is on the drivable area, and nothing else
+            (lanes, route, speed limits) reads them. Empty in PDM.
     """
 
     ids: Tuple[str, ...]
     polygons: Tuple[Polygon, ...]
     on_route: np.ndarray
     speed_limit_mps: Optional[np.ndarray] = None
+    surface: Tuple[Polygon, ...] = ()
 
     def __post_init__(self) -> None:
         ids = tuple(str(area_id) for area_id in self.ids)
@@ -132,7 +136,9 @@ class DrivableArea:
             if np.any(limits[np.isfinite(limits)] < 0) or np.any(np.isinf(limits)):
                 raise ValueError("DrivableArea.speed_limit_mps: expected finite values >= 0 or NaN")
         _set(self, "speed_limit_mps", limits)
-        for polygon in polygons:
+        surface = _check_polygons("DrivableArea.surface", self.surface)
+        _set(self, "surface", surface)
+        for polygon in polygons + surface:
             shapely.prepare(polygon)
 
     @classmethod

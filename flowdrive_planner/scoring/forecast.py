@@ -10,7 +10,9 @@ frames ``dt`` apart) keeps that deceleration along its forecast direction until 
 speed: a braking lead is not forecast to drive away. Map: the lanes and connectors within
 ``drivable_radius_m`` (default: ``map_radius_m``) of the ego box centre form the drivable area (route flags and
 speed limits per lane), lane connectors stand in for intersections, and red lights on route connectors become
-red-light polygons.
+red-light polygons. With ``map_drivable_area`` the map's own drivable areas within that radius (roadblocks,
+junctions, car parks: the closed-loop metric's layer) also count as on-road for the drivable-area check, so a box
+that overhangs a narrow turn connector inside the junction is not off-road.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from typing import FrozenSet, List, Optional, Tuple
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
+from shapely.geometry import MultiPolygon, Polygon
 
 from flowdrive_planner.boxes import box_corners
 from flowdrive_planner.config_mapping import check_types
@@ -55,6 +57,7 @@ class ForecastConfig:
     decelerating_agents: bool = False  # braking agents keep braking until they stop (PDM: constant velocity)
     deceleration_window_s: float = 0.5  # [s] history span the deceleration is measured over
     min_deceleration_mps2: float = 0.3  # [m/s^2] slower decelerations count as constant velocity
+    map_drivable_area: bool = False  # the map's drivable areas (roadblocks, junctions) count as on-road (PDM: lanes)
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -183,6 +186,15 @@ def _red_lights(scene: Scene) -> RedLights:
     return RedLights(tuple(lane.id for lane in red), tuple(lane.polygon for lane in red))
 
 
+def _surface_near(areas: Tuple[object, ...], center: np.ndarray, radius: float) -> Tuple[Polygon, ...]:
+    """The polygons (multi-polygons split) of the map's drivable ``areas`` within ``radius`` [m] of ``center``."""
+    point = shapely.points(float(center[0]), float(center[1]))
+    parts: List[Polygon] = []
+    for area in areas:
+        parts.extend(area.geoms if isinstance(area, MultiPolygon) else (area,))
+    return tuple(part for part in parts if shapely.distance(part, point) <= radius)
+
+
 def build_scoring_context(
     scene: Scene,
     config: ForecastConfig = ForecastConfig(),
@@ -215,11 +227,13 @@ def build_scoring_context(
     lanes = [scene.map.lanes[int(index)] for index in indices]
     lanes = [lane for lane in lanes if lane.polygon is not None]
     route = set(scene.route_roadblock_ids)
+    surface = _surface_near(scene.map.drivable_area, ego_box[4], radius) if config.map_drivable_area else ()
     drivable = DrivableArea(
         ids=tuple(lane.id for lane in lanes),
         polygons=tuple(lane.polygon for lane in lanes),
         on_route=np.array([lane.roadblock_id in route for lane in lanes], dtype=bool),
         speed_limit_mps=np.array([np.nan if lane.speed_limit_mps is None else lane.speed_limit_mps for lane in lanes]),
+        surface=surface,
     )
     intersections = tuple(lane.polygon for lane in lanes if lane.is_connector and lane.polygon is not None)
     if centerline is None:

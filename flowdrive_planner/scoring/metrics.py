@@ -74,7 +74,7 @@ def ego_areas(coords: np.ndarray, drivable: DrivableArea) -> EgoAreas:
     """Ego-area flags of boxes ``coords`` ``[K, T+1, 5, 2]`` against the drivable area.
 
     Several lanes: corners in more than one polygon and no polygon holding all four. Non-drivable: a corner in
-    no polygon. Oncoming traffic: the centre in no on-route polygon.
+    no polygon (nor in a ``drivable.surface`` polygon). Oncoming traffic: the centre in no on-route polygon.
     """
     shape = coords.shape[:2]
     inside = points_in_polygons(coords.reshape(-1, 2), drivable.polygons).reshape((*shape, 5, len(drivable)))
@@ -85,7 +85,11 @@ def ego_areas(coords: np.ndarray, drivable: DrivableArea) -> EgoAreas:
     flags[..., EgoArea.MULTIPLE_LANES] = ((corners_per_polygon > 0).sum(axis=-1) > 1) & np.all(
         corners_per_polygon != 4, axis=-1
     )
-    flags[..., EgoArea.NON_DRIVABLE_AREA] = corners_in.any(axis=-1).sum(axis=-1) < 4
+    corner_on_road = corners_in.any(axis=-1)  # [K, T+1, 4]
+    if drivable.surface:
+        on_surface = points_in_polygons(coords[:, :, :4].reshape(-1, 2), drivable.surface).any(axis=-1)
+        corner_on_road |= on_surface.reshape(*shape, 4)
+    flags[..., EgoArea.NON_DRIVABLE_AREA] = corner_on_road.sum(axis=-1) < 4
     flags[..., EgoArea.ONCOMING_TRAFFIC] = ~center_in[..., drivable.on_route].any(axis=-1)
     limits = np.where(np.isnan(drivable.limits_mps), -np.inf, drivable.limits_mps)
     best = np.where(center_in, limits, -np.inf).max(axis=-1, initial=-np.inf)
