@@ -98,7 +98,7 @@ forecast:
   decelerating_agents: true           # braking agents keep their deceleration until they stop (PDM: constant velocity)
   deceleration_window_s: 0.5          # [s] history span the deceleration is measured over
   min_deceleration_mps2: 0.3          # [m/s^2] slower decelerations count as constant velocity
-  map_drivable_area: false            # the map's drivable areas (roadblocks, junctions) count as on-road (PDM: lanes only)
+  map_drivable_area: true             # the map's drivable areas (roadblocks, junctions) count as on-road (PDM: lanes only)
 tracker:                              # LQR + kinematic bicycle (PDM's parameters)
   q_longitudinal: 10.0                # velocity error weight
   r_longitudinal: 1.0                 # acceleration weight

@@ -27,7 +27,7 @@ flow_drive_star:
     route_correction: true        # repair the mission route (dedupe, start at ego, fill gaps, cut loops)
     reroute_when_off_route: true  # repair again when no lane under ego is on the route
     off_route_radius_m: 0.5       # [m] lanes this close to the rear axle are "under ego"
-    drivable_area: true           # convert roadblock / connector / car-park polygons (rendering)
+    drivable_area: true           # convert roadblock / connector / car-park polygons (rendering, map_drivable_area)
     route:
       search_radius_m: 1.0        # [m] roadblocks this close to the rear axle are candidates for ego's block
       max_heading_error_rad: 0.7853981633974483  # [rad] pi / 4, ego heading vs the nearest baseline direction

@@ -4,7 +4,7 @@ nodes nested.
 A setting moves into the defaults only after it wins a paired closed-loop ablation on synthetic-val that hurts no
 scenario type (``docs/results.md``). The defaults are the **hybrid step**: the published FlowDrive* candidates plus
 6 route copies and PDM-Closed's IDM proposals on the route centreline (offset 0 only), scored with braking forecasts,
-a 120 m drivable area and the driven comfort check. :meth:`CoreConfig.published` (and ``config/core/official.yaml``)
+a 120 m drivable area that includes the map's drivable areas, and the driven comfort check. :meth:`CoreConfig.published` (and ``config/core/official.yaml``)
 is the published step: no rule-based candidates, PDM's forecast (constant velocity, 50 m drivable area) and PDM's
 comfort check alone.
 """
@@ -42,7 +42,7 @@ def _hybrid_scorer() -> ScorerConfig:
 
 
 def _hybrid_forecast() -> ForecastConfig:
-    return ForecastConfig(drivable_radius_m=120.0, decelerating_agents=True)
+    return ForecastConfig(drivable_radius_m=120.0, decelerating_agents=True, map_drivable_area=True)
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class CoreConfig:
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=_hybrid_scorer)  # + driven comfort
-    forecast: ForecastConfig = field(default_factory=_hybrid_forecast)  # braking agents, 120 m drivable area
+    forecast: ForecastConfig = field(default_factory=_hybrid_forecast)  # braking agents, 120 m, the map's areas
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)  # step-time guard (off unless step_budget_s is set)

@@ -27,7 +27,9 @@ def test_default_preset_is_the_dataclass_default_and_official_is_the_published_s
     assert default.idm_candidates.proposals.lateral_offsets_m == (0.0,)
     assert official.idm_candidates.proposals.lateral_offsets_m == (0.0, -1.0, 1.0)  # PDM-Closed's
     assert default.scorer == dataclasses.replace(official.scorer, driven_comfort=True)
-    assert default.forecast == dataclasses.replace(official.forecast, drivable_radius_m=120.0, decelerating_agents=True)
+    assert default.forecast == dataclasses.replace(
+        official.forecast, drivable_radius_m=120.0, decelerating_agents=True, map_drivable_area=True
+    )
     changed = CoreConfig.published(route_copies=RouteCopyConfig(num_copies=6))
     assert changed.route_copies.num_copies == 6 and not changed.idm_candidates.enabled
 

@@ -79,7 +79,7 @@ class ConversionConfig:
     route_correction: bool = True  # repair the mission route (flowdrive_official.md 1.6)
     reroute_when_off_route: bool = True  # repair again when no lane under ego is on the repaired route
     off_route_radius_m: float = 0.5  # [m] lanes this close to the rear axle count as "under ego"
-    drivable_area: bool = True  # also convert roadblock / connector / car-park polygons (rendering)
+    drivable_area: bool = True  # also convert roadblock / connector / car-park polygons (rendering, map_drivable_area)
     route: RouteCorrectionConfig = dataclasses.field(default_factory=RouteCorrectionConfig)
 
     def __post_init__(self) -> None:
