@@ -4,9 +4,9 @@ nodes nested.
 A setting moves into the defaults only after it wins a paired closed-loop ablation on synthetic-val that hurts no
 scenario type (``docs/results.md``). The defaults are the **hybrid step**: the published FlowDrive* candidates plus
 6 route copies and PDM-Closed's IDM proposals on the route centreline (offset 0 only), scored with braking forecasts,
-a 120 m drivable area that includes the map's drivable areas, and the driven comfort check. :meth:`CoreConfig.published` (and ``config/core/official.yaml``)
-is the published step: no rule-based candidates, PDM's forecast (constant velocity, 50 m drivable area) and PDM's
-comfort check alone.
+a 120 m drivable area that includes the map's drivable areas, and the driven comfort check.
+:meth:`CoreConfig.published` (and ``config/core/official.yaml``) is the published step: no rule-based candidates,
+PDM's forecast (constant velocity, lane polygons within 50 m) and PDM's comfort check alone.
 """
 
 from __future__ import annotations
