@@ -1,4 +1,5 @@
-# FlowDrive* as a nuPlan planner: K = 30 moderated-guidance flow samples, scored PDM-style, best one driven.
+# FlowDrive* as a nuPlan planner: K = 30 moderated-guidance flow samples plus the hybrid step's 6 route copies and
+# 5 IDM proposals, scored PDM-style, best one driven (core=official: the published step, the 30 samples alone).
 # Select with `planner=flow_drive_star` and hydra.searchpath=[pkg://flowdrive_planner.config, ...] (docs/nuplan.md).
 # nuPlan instantiates every top-level entry under cfg.planner; override as planner.flow_drive_star.<key>=<value>,
 # e.g. planner.flow_drive_star.core.sampling.num_steps=4. Units in the comments.
