@@ -74,6 +74,7 @@ scorer:
   emergency_brake_time_s: 2.0         # [s] brake if the best candidate collides this soon ...
   emergency_brake_max_speed_mps: 5.0  # [m/s] ... and ego is at most this fast
   driven_comfort: true                # comfort also checks the closed-loop metric on the drive so far + candidate
+  rank_failed: false                  # every score 0: drive the candidate that stays on-road, collision-free longest
   comfort:                            # the six nuPlan comfort bounds (+ yaw rate)
     min_lon_acceleration: -4.05       # [m/s^2]
     max_lon_acceleration: 2.4         # [m/s^2]

@@ -28,6 +28,7 @@ scorer:
   emergency_brake_time_s: 2.0
   emergency_brake_max_speed_mps: 5.0
   driven_comfort: false
+  rank_failed: false
 forecast:
   drivable_radius_m: null
   decelerating_agents: false

@@ -65,6 +65,7 @@ class ScorerConfig:
     emergency_brake_max_speed_mps: float = 5.0  # [m/s] ... and ego is at most this fast
     comfort: ComfortBounds = field(default_factory=ComfortBounds)
     driven_comfort: bool = False  # C also needs the closed-loop metric's bounds on the drive so far + the candidate
+    rank_failed: bool = False  # every score 0: choose the candidate that stays on-road and collision-free longest
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -152,6 +153,15 @@ class ScoreResult:
     collisions: CollisionResult
 
 
+def _longest_admissible(flags: np.ndarray, collision_step: np.ndarray) -> int:
+    """The candidate whose first drivable-area exit or at-fault collision comes last (the first one on ties):
+    ``flags`` ``[K, T+1, 3]`` ego areas, ``collision_step`` ``[K]`` (``inf`` if none)."""
+    off_road = flags[..., EgoArea.NON_DRIVABLE_AREA]
+    steps = off_road.shape[1]
+    first_exit = np.where(off_road.any(axis=1), np.argmax(off_road, axis=1), steps).astype(np.float64)
+    return int(np.argmax(np.minimum(first_exit, collision_step)))
+
+
 def score_candidates(
     states: np.ndarray,
     context: ScoringContext,
@@ -231,6 +241,8 @@ def score_candidates(
     scores = multiplicative * (np.asarray(weighted) / sum(weights.values()))
 
     best_index = int(np.argmax(scores))
+    if config.rank_failed and not np.any(scores > 0):
+        best_index = _longest_admissible(flags, collisions.first_step)
     time_to_collision_s = collisions.first_step * context.dt
     ego_speed = float(speeds(context.ego_state))
     emergency_brake = bool(
