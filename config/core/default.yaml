@@ -70,6 +70,7 @@ scorer:
   static_collision_score: 0.5         # [-] NC after an at-fault hit of a static object
   ttc_offsets_steps: [0, 3, 6, 9]     # [steps] TTC projections (0 .. 0.9 s)
   ttc_stopped_speed_mps: 0.005        # [m/s] slower steps are skipped by TTC
+  ttc_margin_m: 0.0                   # [m] TTC tests the ego box grown by this on every side (PDM: 0)
   max_overspeed_mps: 2.23             # [m/s] mean overspeed at which the speed-limit term reaches 0
   emergency_brake_time_s: 2.0         # [s] brake if the best candidate collides this soon ...
   emergency_brake_max_speed_mps: 5.0  # [m/s] ... and ego is at most this fast

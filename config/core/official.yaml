@@ -29,6 +29,7 @@ scorer:
   emergency_brake_max_speed_mps: 5.0
   driven_comfort: false
   rank_failed: false
+  ttc_margin_m: 0.0
 forecast:
   drivable_radius_m: null
   decelerating_agents: false

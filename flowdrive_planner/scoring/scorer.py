@@ -33,7 +33,7 @@ from flowdrive_planner.scoring.comfort import ComfortBounds, comfort_checks
 from flowdrive_planner.scoring.context import ScoringContext
 from flowdrive_planner.scoring.driven_comfort import DrivenHistory, driven_comfort
 from flowdrive_planner.scoring.metrics import EgoArea
-from flowdrive_planner.scoring.states import ego_box_coords, speeds
+from flowdrive_planner.scoring.states import ego_box_coords, grown_vehicle, speeds
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS
 from flowdrive_planner.validation import check_array, check_fields, check_non_negative, check_numbers
 
@@ -60,6 +60,7 @@ class ScorerConfig:
     static_collision_score: float = 0.5  # NC after an at-fault hit of a static object
     ttc_offsets_steps: Tuple[int, ...] = (0, 3, 6, 9)  # [steps of dt] TTC projections (0 .. 0.9 s)
     ttc_stopped_speed_mps: float = 5e-3  # [m/s] slower steps are skipped by TTC
+    ttc_margin_m: float = 0.0  # [m] TTC tests an ego box grown by this much on every side (PDM: 0)
     max_overspeed_mps: float = 2.23  # [m/s] mean overspeed at which SL reaches 0
     emergency_brake_time_s: float = 2.0  # [s] brake when the best candidate collides this soon ...
     emergency_brake_max_speed_mps: float = 5.0  # [m/s] ... and ego is at most this fast
@@ -69,7 +70,7 @@ class ScorerConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
-        check_fields(self, check_non_negative, [f"{name}_weight" for name in self.weights()])
+        check_fields(self, check_non_negative, [f"{name}_weight" for name in self.weights()] + ["ttc_margin_m"])
         if sum(self.weights().values()) <= 0:
             raise ValueError("ScorerConfig: expected the weighted-metric weights to sum to > 0, got 0")
         if not self.direction_compliance_m <= self.direction_violation_m:
@@ -206,9 +207,12 @@ def score_candidates(
     dac = metrics.drivable_area_compliance(flags)
     progress_raw = metrics.progress_along(coords, context.centerline_string)
     exposed = several_lanes_or_off_road | metrics.rear_axle_in_polygons(states, context.intersections)
+    ttc_coords = coords
+    if config.ttc_margin_m > 0:
+        ttc_coords = ego_box_coords(states, grown_vehicle(context.vehicle, config.ttc_margin_m))
     ttc = time_to_collision(
         states,
-        coords,
+        ttc_coords,
         exposed,
         occupancy,
         context.dt,

@@ -6,6 +6,7 @@ acceleration); candidates are stacked as ``[K, T+1, 11]`` with row 0 the current
 
 from __future__ import annotations
 
+from dataclasses import replace
 from enum import IntEnum
 
 import numpy as np
@@ -13,7 +14,7 @@ import numpy as np
 from flowdrive_planner.scene import VehicleParameters
 from flowdrive_planner.state_index import StateIndex
 
-__all__ = ["BoxPoint", "ego_box_coords", "speeds"]
+__all__ = ["BoxPoint", "ego_box_coords", "grown_vehicle", "speeds"]
 
 
 class BoxPoint(IntEnum):
@@ -24,6 +25,16 @@ class BoxPoint(IntEnum):
     REAR_RIGHT = 2
     FRONT_RIGHT = 3
     CENTER = 4
+
+
+def grown_vehicle(vehicle: VehicleParameters, margin_m: float) -> VehicleParameters:
+    """``vehicle`` with its box grown by ``margin_m`` [m] on every side; the box centre stays where it was."""
+    return replace(
+        vehicle,
+        width=vehicle.width + 2.0 * margin_m,
+        front_length=vehicle.front_length + margin_m,
+        rear_length=vehicle.rear_length + margin_m,
+    )
 
 
 def ego_box_coords(states: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:
