@@ -4,6 +4,7 @@ score."""
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from pathlib import Path
 from typing import Any, Dict
@@ -15,6 +16,8 @@ from flowdrive_planner.cli.planner_arguments import add_planner_arguments, plann
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS
 
 __all__ = ["QUICK_SELECTION_NOTE", "register"]
+
+LOG = logging.getLogger(__name__)
 
 
 QUICK_SELECTION_NOTE = "(quick selection: {count} scenarios; --suite {suite} for the whole suite)"
@@ -66,7 +69,18 @@ def register(subparsers: Any) -> None:
         help="torch threads per worker process (results depend on it at the 1e-8 level)",
     )
     add_planner_arguments(parser)
-    parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
+    parser.add_argument(
+        "--output",
+        type=Path,
+        default=None,
+        help="write the results as JSON here; until then every finished scenario is kept in OUTPUT.partial.jsonl",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on with an interrupted run of the same command: the scenarios in OUTPUT.partial.jsonl are not run "
+        "again",
+    )
     parser.add_argument(
         "--record",
         type=Path,
@@ -86,6 +100,7 @@ def register(subparsers: Any) -> None:
 def _simulate(args: argparse.Namespace) -> int:
     from flowdrive_planner.world.simulation.baselines import canonical_planner_name
     from flowdrive_planner.world.simulation.failure_table import failure_table
+    from flowdrive_planner.world.simulation.journal import RunJournal, journal_path
     from flowdrive_planner.world.simulation.suite import (
         QUICK_TYPES,
         cases_map_style,
@@ -109,22 +124,53 @@ def _simulate(args: argparse.Namespace) -> int:
         cases, reactive = load_suite(args.suite, args.per_type, only)
     if args.reactive is not None:
         reactive = bool(args.reactive)
-    tic = time.perf_counter()
-    scores = run_suite(
-        cases,
-        args.planner,
-        reactive,
-        args.workers,
-        not args.no_progress,
-        planner_options(args),
-        args.threads,
-        backend=args.backend,
-        ray_address=args.ray_address,
-        record_dir=args.record,
-    )
-    elapsed = time.perf_counter() - tic
-    mode = "reactive" if reactive else "non-reactive"
+    if args.resume and args.output is None:
+        raise SystemExit("flowdrive simulate: --resume needs --output (the journal of the run lies beside it)")
     map_style = cases_map_style(cases)
+    identity: Dict[str, object] = {
+        "planner": args.planner,
+        "suite": args.suite,
+        "map_style": map_style,
+        "reactive": reactive,
+        "threads": args.threads,
+        "core": args.core,
+        "core_set": list(args.core_set),
+        "checkpoint": args.checkpoint,
+        "checkpoint_format": args.checkpoint_format,
+        "planner_seed": args.planner_seed,
+        "cases": [f"{case.seed}:{case.scenario_type}:{case.map_style}" for case in cases],
+    }
+    tic = time.perf_counter()
+    journal, earlier = None, None
+    if args.output is not None:
+        try:
+            journal, earlier = RunJournal.open(journal_path(args.output), identity, args.resume, tic)
+        except (FileExistsError, ValueError) as error:
+            raise SystemExit(f"flowdrive simulate: {error}") from None
+        if earlier is not None:
+            print(f"resuming: {len(earlier.done)} of {len(cases)} scenarios are done ({journal.path})")
+    try:
+        scores = run_suite(
+            cases,
+            args.planner,
+            reactive,
+            args.workers,
+            not args.no_progress,
+            planner_options(args),
+            args.threads,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            record_dir=args.record,
+            done=None if earlier is None else earlier.done,
+            on_result=None if journal is None else lambda case, score: journal.append(case, score, time.perf_counter()),
+        )
+    except BaseException:
+        if journal is not None:
+            journal.close()
+            LOG.warning("the finished scenarios are kept in %s: add --resume to go on with the run", journal.path)
+        raise
+    elapsed = time.perf_counter() - tic + (0.0 if earlier is None else earlier.seconds)
+    mode = "reactive" if reactive else "non-reactive"
     style_text = "" if map_style == "standard" else f", {map_style} map style"
     print(f"{args.planner} on {args.suite} ({len(cases)} scenarios, {mode}{style_text}, {elapsed:.1f} s)")
     if args.quick:
@@ -140,7 +186,11 @@ def _simulate(args: argparse.Namespace) -> int:
         "threads": args.threads,
         "core": args.core,
         "core_set": list(args.core_set),
+        "checkpoint": args.checkpoint,
+        "planner_seed": args.planner_seed,
     }
+    if earlier is not None:
+        meta["resumed"] = len(earlier.done)
     payload = results_payload(scores, meta)
     print("\nPlanner step time per type (wall ms per call: median over scenarios of their median and p95):")
     print(timing_table(payload))
@@ -149,6 +199,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(failure_table(payload))
     if args.output is not None:
         write_results(args.output, scores, meta)
+        if journal is not None:
+            journal.remove()
     if args.record is not None:
         print(f"\nrecorded {len(scores)} runs in {args.record} (flowdrive render / video --record {args.record})")
     return 0

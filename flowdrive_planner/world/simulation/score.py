@@ -19,7 +19,7 @@ driven history (``reference/devkit_pdm.md`` A.6, B.2):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 import shapely
@@ -38,7 +38,15 @@ from flowdrive_planner.world.simulation.timing import PlannerTiming, planner_tim
 from flowdrive_planner.world.synthetic.path import ReferencePath
 from flowdrive_planner.world.synthetic.scenario import Scenario
 
-__all__ = ["METRIC_NAMES", "ScenarioScore", "ScoreConfig", "score_simulation", "type_rows", "type_table"]
+__all__ = [
+    "METRIC_NAMES",
+    "ScenarioScore",
+    "ScoreConfig",
+    "scenario_score_from_dict",
+    "score_simulation",
+    "type_rows",
+    "type_table",
+]
 
 METRIC_NAMES: Tuple[str, ...] = (
     "no_at_fault_collisions",
@@ -92,6 +100,29 @@ class ScenarioScore:
     failure: Optional[Infraction] = None
     infractions: Tuple[Infraction, ...] = ()
     planner_timing: Optional[PlannerTiming] = field(default=None, compare=False)
+
+
+def scenario_score_from_dict(values: Mapping[str, Any]) -> ScenarioScore:
+    """The :class:`ScenarioScore` of one entry of a results file's ``scenarios`` (``dataclasses.asdict`` of one,
+    through JSON: lists where the dataclass holds tuples).
+
+    Raises:
+        KeyError / TypeError: a field is missing or the entry is not a mapping.
+    """
+    failure = values.get("failure")
+    timing = values.get("planner_timing")
+    return ScenarioScore(
+        token=str(values["token"]),
+        scenario_type=str(values["scenario_type"]),
+        planner=str(values["planner"]),
+        reactive=bool(values["reactive"]),
+        metrics={str(name): float(value) for name, value in values["metrics"].items()},
+        score=float(values["score"]),
+        events=tuple((str(track), str(kind), float(time)) for track, kind, time in values.get("events", ())),
+        failure=None if failure is None else Infraction(**failure),
+        infractions=tuple(Infraction(**item) for item in values.get("infractions", ())),
+        planner_timing=None if timing is None else PlannerTiming(**timing),
+    )
 
 
 def _abs_bearing(states: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ import logging
 from contextlib import closing
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from omegaconf import OmegaConf
 from tqdm import tqdm
@@ -163,6 +163,8 @@ def run_suite(
     backend: str = "pool",
     ray_address: Optional[str] = None,
     record_dir: Optional[Union[str, Path]] = None,
+    done: Optional[Mapping[SuiteCase, ScenarioScore]] = None,
+    on_result: Optional[Callable[[SuiteCase, ScenarioScore], None]] = None,
 ) -> List[ScenarioScore]:
     """Scores of ``planner`` (with its ``options``) on ``cases`` (in case order), with ``workers`` processes of
     ``threads`` torch threads each (None: torch's default, every core in every process).
@@ -172,17 +174,29 @@ def run_suite(
     :func:`~flowdrive_planner.world.parallel.map_tasks`). With ``record_dir`` every worker writes the record of
     its scenarios there (``record_dir/<token>.npz``, :mod:`~flowdrive_planner.world.simulation.record`). The
     per-scenario results depend on the thread count (a
-    matmul's summation order), not on ``workers`` or ``backend``.
+    matmul's summation order), not on ``workers`` or ``backend``. Cases in ``done`` are not run again: their
+    scores are taken from it (a resumed run, :mod:`~flowdrive_planner.world.simulation.journal`);
+    ``on_result(case, score)`` is called for every case run here, as soon as its score arrives.
 
     Raises:
         ValueError: ``workers`` below 1 or an unknown ``backend``.
         ImportError: ``backend="ray"`` without Ray installed.
     """
-    tasks: List[CaseTask] = [(case, planner, reactive, dict(options or {})) for case in cases]
+    finished = dict(done or {})
+    todo = [case for case in cases if case not in finished]
+    tasks: List[CaseTask] = [(case, planner, reactive, dict(options or {})) for case in todo]
     if record_dir is not None:
-        tasks = [(case, planner, reactive, dict(options or {}), str(record_dir)) for case in cases]
+        tasks = [(case, planner, reactive, dict(options or {}), str(record_dir)) for case in todo]
+    if not todo:  # a resumed run whose scenarios all finished: no workers to start
+        return [finished[case] for case in cases]
+    skipped = len(cases) - len(todo)
     with closing(map_tasks(run_case, tasks, workers, backend, threads, ray_address)) as results:
-        return list(tqdm(results, total=len(tasks), unit="scenario", disable=not progress, desc=planner))
+        bar = tqdm(results, total=len(cases), initial=skipped, unit="scenario", disable=not progress, desc=planner)
+        for case, score in zip(todo, bar):
+            finished[case] = score
+            if on_result is not None:
+                on_result(case, score)
+    return [finished[case] for case in cases]
 
 
 _SHORT = dict(zip(METRIC_NAMES, ("NC", "DAC", "DDC", "EMP", "EP", "TTC", "SL", "C")))
