@@ -14,7 +14,17 @@ from flowdrive_planner.world.simulation.score import type_rows
 
 __all__ = ["MERGE_KEYS", "merge_results"]
 
-MERGE_KEYS = ("planner", "suite", "map_style", "reactive", "threads", "core", "core_set")  # meta that must agree
+MERGE_KEYS = (  # meta that must agree (where both parts record it)
+    "planner",
+    "suite",
+    "map_style",
+    "reactive",
+    "threads",
+    "core",
+    "core_set",
+    "checkpoint",
+    "planner_seed",
+)
 
 
 def merge_results(parts: Sequence[Mapping[str, Any]], names: Sequence[str]) -> Dict[str, Any]:

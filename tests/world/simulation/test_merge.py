@@ -43,6 +43,10 @@ def test_overlapping_or_mismatched_parts_are_refused() -> None:
         merge_results([part(A, 1.0), part(B, 1.0, reactive=True)], ["a.json", "b.json"])
     with pytest.raises(ValueError, match="core_set"):
         merge_results([part(A, 1.0, core_set=[]), part(B, 1.0, core_set=["x=1"])], ["a.json", "b.json"])
+    with pytest.raises(ValueError, match="checkpoint"):
+        merge_results([part(A, 1.0, checkpoint=None), part(B, 1.0, checkpoint="m.pt")], ["a.json", "b.json"])
+    merged = merge_results([part(A, 1.0), part(B, 1.0, planner_seed=0)], ["old.json", "new.json"])
+    assert merged["meta"]["planner_seed"] == 0  # a part written before the key existed does not block the merge
     with pytest.raises(ValueError, match="no 'scenarios' list"):
         merge_results([part(A, 1.0), {"meta": {}}], ["a.json", "b.json"])
     with pytest.raises(ValueError, match=r">= 2 parts"):
