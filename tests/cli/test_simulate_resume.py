@@ -97,6 +97,8 @@ def test_a_journal_is_neither_overwritten_nor_resumed_with_other_settings(
         _run(output)
     with pytest.raises(SystemExit, match="planner_seed: 0 there, 3 now"):
         _run(output, "--resume", "--planner-seed", "3")
+    with pytest.raises(SystemExit, match="cases: 2 scenarios there, 1 now, 1 not in both"):
+        _run(output, "--resume", "--per-type", "1", "--types", "changing_lane")
     assert journal_path(output).read_text() == kept
     with pytest.raises(SystemExit, match="--resume needs --output"):
         parser = argparse.ArgumentParser(prog="flowdrive")

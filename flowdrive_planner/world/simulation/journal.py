@@ -77,6 +77,12 @@ def read_journal(path: Path) -> JournalState:
     return JournalState(dict(header["identity"]), done, len(elapsed), sum(elapsed.values()))
 
 
+def _difference(key: str, before: Any, now: Any) -> str:
+    if key == "cases" and isinstance(before, list) and isinstance(now, list):
+        return f"cases: {len(before)} scenarios there, {len(now)} now, {len(set(before) ^ set(now))} not in both"
+    return f"{key}: {before!r} there, {now!r} now"
+
+
 class RunJournal:
     """An open journal: :meth:`append` writes one finished case, flushed to disk before it returns."""
 
@@ -111,9 +117,7 @@ class RunJournal:
                 key for key in set(identity) | set(state.identity) if identity.get(key) != state.identity.get(key)
             )
             if differ:
-                detail = ", ".join(
-                    f"{key}: {state.identity.get(key)!r} there, {identity.get(key)!r} now" for key in differ
-                )
+                detail = ", ".join(_difference(key, state.identity.get(key), identity.get(key)) for key in differ)
                 raise ValueError(f"{path}: the interrupted run had other settings ({detail}); delete it to start again")
             stream = path.open("a", encoding="utf-8")
         else:
