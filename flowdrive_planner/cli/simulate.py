@@ -127,7 +127,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.resume and args.output is None:
         raise SystemExit("flowdrive simulate: --resume needs --output (the journal of the run lies beside it)")
     map_style = cases_map_style(cases)
-    identity: Dict[str, object] = {
+    settings: Dict[str, object] = {  # the results' meta; with the case list, what a resumed run must repeat
         "planner": args.planner,
         "suite": args.suite,
         "map_style": map_style,
@@ -136,8 +136,11 @@ def _simulate(args: argparse.Namespace) -> int:
         "core": args.core,
         "core_set": list(args.core_set),
         "checkpoint": args.checkpoint,
-        "checkpoint_format": args.checkpoint_format,
         "planner_seed": args.planner_seed,
+    }
+    identity = {
+        **settings,
+        "checkpoint_format": args.checkpoint_format,
         "cases": [f"{case.seed}:{case.scenario_type}:{case.map_style}" for case in cases],
     }
     tic = time.perf_counter()
@@ -176,19 +179,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.quick:
         print(QUICK_SELECTION_NOTE.format(count=len(cases), suite=args.suite))
     print(format_tables(scores, per_scenario=args.per_scenario))
-    meta: Dict[str, object] = {
-        "planner": args.planner,
-        "suite": args.suite,
-        "map_style": map_style,
-        "reactive": reactive,
-        "scenarios": len(cases),
-        "seconds": round(elapsed, 1),
-        "threads": args.threads,
-        "core": args.core,
-        "core_set": list(args.core_set),
-        "checkpoint": args.checkpoint,
-        "planner_seed": args.planner_seed,
-    }
+    meta: Dict[str, object] = {**settings, "scenarios": len(cases), "seconds": round(elapsed, 1)}
     if earlier is not None:
         meta["resumed"] = len(earlier.done)
     payload = results_payload(scores, meta)
