@@ -118,7 +118,7 @@ def test_a_torn_last_line_is_dropped_and_runs_again(
     path = journal_path(output)
     lines = path.read_text().splitlines()
     assert len(lines) == 3  # identity + 2 cases
-    path.write_text("\n".join([*lines[:2], lines[2][: len(lines[2]) // 2]]) + "\n")  # the kill cut the last line
+    path.write_text("\n".join([*lines[:2], lines[2][: len(lines[2]) // 2]]))  # the kill cut the last line
     with caplog.at_level(logging.WARNING):
         state = read_journal(path)
     assert len(state.done) == 1 and "torn last line" in caplog.text
@@ -128,6 +128,23 @@ def test_a_torn_last_line_is_dropped_and_runs_again(
     assert _run(output, "--resume") == 0
     assert len(again) == 1
     assert _untimed(json.loads(output.read_text())) == _untimed(reference)
+
+
+def test_a_resumed_journal_with_a_torn_line_stays_readable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    output = tmp_path / "scores.json"
+    _interrupt_after(monkeypatch, 1, [])
+    with pytest.raises(_InterruptedError):
+        _run(output)
+    path = journal_path(output)
+    lines = path.read_text().splitlines()
+    path.write_text(lines[0] + "\n" + lines[1] + "\n" + lines[1][:40])  # a second, torn copy without a newline
+    monkeypatch.undo()
+    monkeypatch.setattr(suite, "write_results", lambda *args: (_ for _ in ()).throw(SystemExit("disk full")))
+    with pytest.raises(SystemExit, match="disk full"):  # the resumed run appends the other scenario, then fails
+        _run(output, "--resume")
+    state = read_journal(path)  # the torn piece was cut before the new line was appended
+    assert [case.scenario_type for case in state.done] == ["stopping_with_lead", "changing_lane"]
+    assert state.invocations == 2
 
 
 def test_a_file_that_is_not_a_journal_is_named(tmp_path: Path) -> None:

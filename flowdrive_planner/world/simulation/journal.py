@@ -5,7 +5,7 @@ the file once ``OUT`` is written. The first line holds the run's identity (plann
 that decide the scores); every further line holds one finished case and its :class:`ScenarioScore`, with the
 invocation it came from and the seconds since that invocation started. ``--resume`` reads the file back, checks that
 the identity is the same and runs only the cases not in it. A last line cut short by a kill is dropped with a
-warning; that scenario runs again.
+warning (and cut from the file before new lines are appended); that scenario runs again.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any, Dict, Mapping, Optional, Tuple
 
+from flowdrive_planner.atomic_files import atomic_write_bytes
 from flowdrive_planner.world.simulation.score import ScenarioScore, scenario_score_from_dict
 from flowdrive_planner.world.simulation.suite import SuiteCase
 
@@ -40,6 +41,7 @@ class JournalState:
     done: Dict[SuiteCase, ScenarioScore]
     invocations: int
     seconds: float
+    kept_lines: int = 0  # the lines read (identity included); fewer than the file's when a torn line was dropped
 
 
 def _case_from_dict(values: Mapping[str, Any]) -> SuiteCase:
@@ -74,7 +76,8 @@ def read_journal(path: Path) -> JournalState:
             raise ValueError(f"{path}:{number}: not a finished case ({error}); delete the journal") from None
         done[case] = score
         elapsed[invocation] = max(elapsed.get(invocation, 0.0), seconds)
-    return JournalState(dict(header["identity"]), done, len(elapsed), sum(elapsed.values()))
+    kept = 1 + len(done)
+    return JournalState(dict(header["identity"]), done, len(elapsed), sum(elapsed.values()), kept)
 
 
 def _difference(key: str, before: Any, now: Any) -> str:
@@ -119,6 +122,10 @@ class RunJournal:
             if differ:
                 detail = ", ".join(_difference(key, state.identity.get(key), identity.get(key)) for key in differ)
                 raise ValueError(f"{path}: the interrupted run had other settings ({detail}); delete it to start again")
+            text = path.read_text(encoding="utf-8")
+            lines = text.splitlines()
+            if state.kept_lines < len(lines) or not text.endswith("\n"):  # cut the torn tail before appending
+                atomic_write_bytes(path, ("\n".join(lines[: state.kept_lines]) + "\n").encode("utf-8"))
             stream = path.open("a", encoding="utf-8")
         else:
             stream = path.open("w", encoding="utf-8")
