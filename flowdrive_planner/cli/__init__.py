@@ -34,6 +34,7 @@ SUBCOMMANDS: Tuple[str, ...] = (
     "plot",
     "video",
     "train",
+    "combine",
     "cluster",
     "ablation",
     "dagger",
