@@ -43,7 +43,9 @@ def _dagger(args: argparse.Namespace) -> int:
             if missing is not None:
                 print(f"round {round_index}: the rollout waits for {missing} (--stage train)")
                 return 0
-            print(f"round {round_index} data: {rollout_stage(plan, round_index, progress=not args.no_progress)}")
+            index = rollout_stage(plan, round_index, progress=not args.no_progress)
+            print(f"round {round_index} data: {index}")
+            _print_learner_score(round_index, index, plan.rollout.mode)
         if args.stage in ("train", "all"):
             missing = plan.missing_input(round_index, "train")
             if missing is not None:
@@ -54,6 +56,19 @@ def _dagger(args: argparse.Namespace) -> int:
     if last.is_file():
         print(f"evaluate: flowdrive simulate --planner {plan.rollout.mode} --checkpoint {last}")
     return 0
+
+
+def _print_learner_score(round_index: int, index: Path, mode: str) -> None:
+    """The learner's closed-loop score on the round's rollouts, from the round's index (if it holds one)."""
+    from flowdrive_planner.world.synthetic.export import read_index
+
+    dagger = read_index(index).get("dagger")
+    score = dagger.get("learner_score") if isinstance(dagger, dict) else None
+    if isinstance(score, dict):
+        print(
+            f"round {round_index}: the learner ({mode}) scored {score['mean']:.3f} on its {score['scenarios']} "
+            "rollout scenarios (nuPlan closed-loop score)"
+        )
 
 
 def register(subparsers: Any) -> None:

@@ -16,10 +16,12 @@ from flowdrive_planner.model.checkpoint import load_checkpoint, save_checkpoint
 from flowdrive_planner.model.net import FlowDriveNet
 from flowdrive_planner.training.config import load_training_config
 from flowdrive_planner.training.dagger import rollout as rollout_module
-from flowdrive_planner.training.dagger.rollout import RolloutConfig, record_iterations
+from flowdrive_planner.training.dagger.rollout import RolloutConfig, learner_score, record_iterations, scores_path
 from flowdrive_planner.training.dagger.rounds import DaggerPlan, rollout_stage, train_stage
 from flowdrive_planner.training.dataset import open_dataset
-from flowdrive_planner.world.simulation.closed_loop import SimulationConfig
+from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
+from flowdrive_planner.world.simulation.flowdrive import flowdrive_planner
+from flowdrive_planner.world.simulation.score import score_simulation
 from flowdrive_planner.world.simulation.suite import load_suite, lowest_suite_seed, suite_names
 from flowdrive_planner.world.synthetic.export import load_shard, read_index
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
@@ -98,6 +100,17 @@ def test_a_round_relabels_fine_tunes_and_resumes(
     frames = load_shard(plan.data_dir(0) / "shard_00000.npz")["frame"].tolist()
     assert frames == [scenario.start_index + 5, scenario.start_index + 10]
     assert relabelled.futures().shape == (2, 40, 3) and relabelled[1].features.ego_current_state.shape == (10,)
+    # The learner's drive is scored as a suite scores it: the same learner driving alone scores the same.
+    alone = run_scenario(scenario, flowdrive_planner("flowdrive", {"checkpoint": str(base_model)}), ROLLOUT.simulation)
+    expected = score_simulation(alone, scenario).score
+    assert 0.0 <= expected <= 1.0
+    shard = plan.data_dir(0) / "shard_00000.npz"
+    assert json.loads(scores_path(shard).read_text()) == {scenario.token: [scenario.scenario_type, expected]}
+    assert data["dagger"]["learner_score"] == {
+        "mean": expected,
+        "scenarios": 1,
+        "types": {scenario.scenario_type: expected},
+    }
 
     model = train_stage(plan, 0)
     assert model == tmp_path / "round_0" / "model.pt"
@@ -125,6 +138,11 @@ def test_a_round_relabels_fine_tunes_and_resumes(
     text = index.read_text()
     index.unlink()
     assert rollout_stage(plan, 0, progress=False).read_text() == text
+    # A shard without a score file (written before scores were kept) is used; it has no score.
+    assert learner_score([shard.with_name("shard_00001.npz")]) is None
+    scores_path(shard).write_text('{"syn_123": 0.5}')
+    with pytest.raises(ValueError, match=r"token -> \[scenario type, score\]"):
+        learner_score([shard])
     # The folder keeps its settings.
     with pytest.raises(ValueError, match="first_seed: 123 there, 124 now"):
         rollout_stage(_plan(tmp_path, exported_dataset, base_model, first_seed=124), 0)

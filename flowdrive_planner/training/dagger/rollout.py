@@ -6,10 +6,16 @@ any other.
 Shard ``k`` holds the scenarios of seeds ``first_seed + k * scenarios_per_shard ...``, is computed on its own (in a
 worker process when ``workers > 1``) and is written atomically, so an interrupted round keeps its finished shards
 and a rerun computes only the missing ones; ``index.json`` comes last and marks the round's data as complete.
+
+Each rollout is also scored like a suite scenario (the nuPlan closed-loop score of the learner's drive). The scores
+of shard ``k`` go to ``shard_k.scores.json`` (token -> [scenario type, score]), written just before the shard, and
+the index summarises them under ``dagger.learner_score``: the learner's closed-loop score on the round's own
+training scenarios, one number per round at no extra simulation.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
@@ -19,6 +25,7 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Tuple
 import numpy as np
 from tqdm import tqdm
 
+from flowdrive_planner.atomic_files import atomic_write_bytes
 from flowdrive_planner.config_mapping import check_types
 from flowdrive_planner.cpu_runtime import DEFAULT_THREADS, configure_process
 from flowdrive_planner.features.config import FeatureConfig
@@ -29,6 +36,7 @@ from flowdrive_planner.validation import check_int, check_positive
 from flowdrive_planner.world.simulation.baselines import ExpertSimPlanner
 from flowdrive_planner.world.simulation.closed_loop import SimulationConfig, run_scenario
 from flowdrive_planner.world.simulation.flowdrive import flowdrive_planner
+from flowdrive_planner.world.simulation.score import score_simulation
 from flowdrive_planner.world.synthetic.export import (
     INDEX_NAME,
     append_sample,
@@ -41,7 +49,7 @@ from flowdrive_planner.world.synthetic.export import (
 from flowdrive_planner.world.synthetic.scenario import STEP_S, Scenario
 from flowdrive_planner.world.synthetic.scenarios import generate_scenario
 
-__all__ = ["RolloutConfig", "record_iterations", "rollout_round", "rollout_scenario"]
+__all__ = ["RolloutConfig", "learner_score", "record_iterations", "rollout_round", "rollout_scenario", "scores_path"]
 
 LOGGER = logging.getLogger(__name__)
 
@@ -102,29 +110,75 @@ def record_iterations(config: RolloutConfig) -> List[int]:
     return steps
 
 
-def rollout_scenario(scenario: Scenario, model: Path, config: RolloutConfig) -> Dict[str, List[np.ndarray]]:
+def rollout_scenario(
+    scenario: Scenario, model: Path, config: RolloutConfig
+) -> Tuple[Dict[str, List[np.ndarray]], float]:
     """Drive ``scenario`` with the learner of ``model`` (a checkpoint file) and the expert in its shadow; the
-    relabelled samples as per-key lists (:func:`~flowdrive_planner.world.synthetic.export.append_sample`)."""
+    relabelled samples as per-key lists (:func:`~flowdrive_planner.world.synthetic.export.append_sample`) and the
+    closed-loop score of the learner's drive (``score_simulation``, as in the suites)."""
     learner = flowdrive_planner(config.mode, {"checkpoint": str(model), "seed": str(config.planner_seed)})
     planner = ShadowExpertPlanner(
         learner, ExpertSimPlanner(scenario.intent), record_iterations(config), config.features
     )
-    run_scenario(scenario, planner, config.simulation)
+    result = run_scenario(scenario, planner, config.simulation)
     columns: Dict[str, List[np.ndarray]] = {}
     for sample in planner.samples:
         frame = scenario.start_index + sample.iteration
         append_sample(columns, sample.features, sample.future, scenario.scenario_type, scenario.token, frame)
-    return columns
+    return columns, score_simulation(result, scenario).score
 
 
-def _rollout_shard(task: Tuple[int, int, str, RolloutConfig]) -> Tuple[Dict[str, np.ndarray], int]:
-    """Stacked samples of the scenarios of seeds ``[first, first + count)`` (a picklable pool task)."""
+ShardScores = Dict[str, Tuple[str, float]]
+"""Token -> (scenario type, the learner's closed-loop score) of one shard's rollouts."""
+
+
+def _rollout_shard(task: Tuple[int, int, str, RolloutConfig]) -> Tuple[Dict[str, np.ndarray], int, ShardScores]:
+    """Stacked samples and scores of the scenarios of seeds ``[first, first + count)`` (a picklable pool task)."""
     first, count, model, config = task
     columns: Dict[str, List[np.ndarray]] = {}
+    scores: ShardScores = {}
     for seed in range(first, first + count):
-        for key, values in rollout_scenario(generate_scenario(seed), Path(model), config).items():
+        scenario = generate_scenario(seed)
+        samples, score = rollout_scenario(scenario, Path(model), config)
+        for key, values in samples.items():
             columns.setdefault(key, []).extend(values)
-    return stack_samples(columns), count
+        scores[scenario.token] = (scenario.scenario_type, float(score))
+    return stack_samples(columns), count, scores
+
+
+def scores_path(shard: Path) -> Path:
+    """The learner-score file of a rollout shard: ``shard_k.npz`` -> ``shard_k.scores.json``."""
+    return shard.with_name(shard.name[: -len(".npz")] + ".scores.json")
+
+
+def learner_score(shards: List[Path]) -> Optional[Dict[str, object]]:
+    """The learner's closed-loop score over the rollouts of ``shards`` that have a score file: ``mean``,
+    ``scenarios`` (how many were scored; shards written before scores were kept have none) and the mean per
+    scenario type (``types``); None when no shard has one.
+
+    Raises:
+        ValueError: a score file that is not a token -> [type, score] mapping.
+    """
+    scores: ShardScores = {}
+    for shard in shards:
+        path = scores_path(shard)
+        if not path.is_file():
+            continue
+        entries = json.loads(path.read_text())
+        if not isinstance(entries, dict) or not all(isinstance(v, list) and len(v) == 2 for v in entries.values()):
+            raise ValueError(f"{path}: expected a mapping token -> [scenario type, score]")
+        scores.update({token: (str(kind), float(value)) for token, (kind, value) in entries.items()})
+    if not scores:
+        return None
+    by_type: Dict[str, List[float]] = {}
+    for kind, value in scores.values():
+        by_type.setdefault(kind, []).append(value)
+    values = [value for _, value in scores.values()]
+    return {
+        "mean": float(np.mean(values)),
+        "scenarios": len(values),
+        "types": {kind: float(np.mean(v)) for kind, v in sorted(by_type.items())},
+    }
 
 
 def _configure_worker(threads: int) -> None:
@@ -172,10 +226,13 @@ def rollout_round(
         configure_process(DEFAULT_THREADS)
     try:
         jobs = [tasks[k] for k in pending]
-        results: Iterator[Tuple[Dict[str, np.ndarray], int]] = (
+        results: Iterator[Tuple[Dict[str, np.ndarray], int, ShardScores]] = (
             pool.imap(_rollout_shard, jobs) if pool is not None else map(_rollout_shard, jobs)
         )
-        for k, (arrays, count) in zip(pending, results):
+        for k, (arrays, count, scores) in zip(pending, results):
+            # the scores first: a shard on disk always has its score file
+            text = json.dumps({token: list(entry) for token, entry in scores.items()}, indent=1) + "\n"
+            atomic_write_bytes(scores_path(output / names[k]), text.encode())
             write_npz(output / names[k], arrays)
             bar.update(count)
     finally:
@@ -203,7 +260,12 @@ def rollout_round(
             "stride_s": config.record_stride_s,
         },
         "feature_config": asdict(config.features),
-        "dagger": {**dict(meta or {}), "model": str(model), "rollout": config.to_dict()},
+        "dagger": {
+            **dict(meta or {}),
+            "model": str(model),
+            "rollout": config.to_dict(),
+            "learner_score": learner_score([output / name for name in names]),
+        },
     }
     path = write_index(output, shards, type_counts, header)
     LOGGER.info("dagger: %d scenarios relabelled into %s", num_scenarios, output)
