@@ -138,7 +138,7 @@ def test_a_round_relabels_fine_tunes_and_resumes(
     text = index.read_text()
     index.unlink()
     assert rollout_stage(plan, 0, progress=False).read_text() == text
-    # A shard without a score file (written before scores were kept) is used; it has no score.
+    # Shards without a score file (written before scores were kept) give no score; a malformed file is refused.
     assert learner_score([shard.with_name("shard_00001.npz")]) is None
     scores_path(shard).write_text('{"syn_123": 0.5}')
     with pytest.raises(ValueError, match=r"token -> \[scenario type, score\]"):

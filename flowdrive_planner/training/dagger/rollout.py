@@ -20,7 +20,7 @@ import logging
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Mapping, Optional, Tuple
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from tqdm import tqdm
@@ -151,7 +151,7 @@ def scores_path(shard: Path) -> Path:
     return shard.with_name(shard.name[: -len(".npz")] + ".scores.json")
 
 
-def learner_score(shards: List[Path]) -> Optional[Dict[str, object]]:
+def learner_score(shards: Sequence[Path]) -> Optional[Dict[str, object]]:
     """The learner's closed-loop score over the rollouts of ``shards`` that have a score file: ``mean``,
     ``scenarios`` (how many were scored; shards written before scores were kept have none) and the mean per
     scenario type (``types``); None when no shard has one.
