@@ -34,6 +34,10 @@ route_copies:                         # sampled speed profiles driven along the 
   min_blend_m: 5.0                    # [m] ... or of this distance, whichever is longer
   max_offset_m: 3.0                   # [m] ego farther from the centreline: no copies
   max_heading_error_rad: 0.5          # [rad] clip of ego's heading error at the start of the blend
+route_priority:                       # below a speed, drive a route candidate nearly as good as the best (planning/route_priority.py)
+  below_speed_mps: null               # [m/s] ego slower than this: copies and IDM proposals first (null: off)
+  margin: 0.1                         # [-] a route candidate scoring at least best - margin is driven instead
+  sources: [copy, idm]                # candidate sources that count as route candidates
 sampling:
   num_steps: 8                        # Euler steps (network velocity calls)
   schedule: uniform                   # uniform | official (the schedule the released weights were sampled with)

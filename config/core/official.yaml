@@ -13,6 +13,8 @@ idm_candidates:
     lateral_offsets_m: [0.0, -1.0, 1.0]
 route_copies:
   num_copies: 0
+route_priority:
+  below_speed_mps: null
 sampling:                             # schedule stays the default's (uniform; imported official weights want official)
   num_steps: 8
   candidate_mode: independent

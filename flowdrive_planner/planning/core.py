@@ -10,7 +10,9 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
    limit of the lane under ego, or ``default_speed_limit_mps`` where it has none);
 5. score: ``scorer(scene, poses, centerline, collided)`` (forecasts, LQR + bicycle re-simulation, PDM-style
    metrics); FlowDrive mode skips it unless ``score_single_candidate``;
-6. select the best candidate (first maximum), apply the emergency brake, convert to the global frame.
+6. select the best candidate (first maximum; below ``route_priority.below_speed_mps`` a route-following candidate
+   within ``route_priority.margin`` of it, ``planning/route_priority.py``), apply the emergency brake, convert to
+   the global frame.
 
 With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
@@ -51,11 +53,12 @@ from flowdrive_planner.planning.lanes import brake_path, current_lane, speed_lim
 from flowdrive_planner.planning.plan import Plan
 from flowdrive_planner.planning.postprocess import Postprocessor
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
+from flowdrive_planner.planning.route_priority import prioritized_index
 from flowdrive_planner.planning.rule_candidates import RuleCandidates, with_rule_candidates
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Lane, Scene
-from flowdrive_planner.scoring import RouteCenterline, route_centerline
+from flowdrive_planner.scoring import RouteCenterline, needs_emergency_brake, route_centerline
 
 __all__ = ["CoreConfig", "FlowDriveCore", "FlowNetwork"]
 
@@ -299,13 +302,20 @@ class FlowDriveCore:
             raise _PlanningError(f"scorer: expected {len(candidates)} finite scores, got {np.asarray(scores).tolist()}")
         best = None if outcome is None else int(outcome.result.best_index)
         emergency = outcome is not None and bool(outcome.result.emergency_brake)
+        drive = best
+        if outcome is not None and best is not None and not emergency and self.config.route_priority.enabled:
+            speed = scene.ego.speed
+            drive = prioritized_index(self.config.route_priority, outcome.result.scores, progress.sources, best, speed)
+            if drive != best:
+                collision_s = float(outcome.result.metrics.time_to_at_fault_collision_s[drive])
+                emergency = needs_emergency_brake(self.config.scorer, collision_s, speed)
         if emergency:
             LOG.debug("emergency brake: the best candidate collides at fault within the brake horizon")
             path = brake_path(progress.route, progress.lane)
             poses = brake_plan(self.config.fallback, self.times_s, ego_pose, scene.ego.speed, path, emergency=True)
             chosen = None
         else:
-            chosen = 0 if best is None else best
+            chosen = 0 if drive is None else drive
             poses = np.concatenate([ego_pose[None], local_to_global_poses(candidates[chosen], ego_pose)])
         if not np.all(np.isfinite(poses)):
             raise _PlanningError("non-finite poses of the selected plan")

@@ -22,6 +22,7 @@ from flowdrive_planner.planning.fallback import FallbackConfig
 from flowdrive_planner.planning.idm_candidates import IDMCandidateConfig
 from flowdrive_planner.planning.postprocess import PostprocessConfig
 from flowdrive_planner.planning.route_copies import RouteCopyConfig
+from flowdrive_planner.planning.route_priority import RoutePriorityConfig
 from flowdrive_planner.scoring import ForecastConfig, ScorerConfig, TrackerConfig
 from flowdrive_planner.validation import check_fields, check_int, check_positive
 
@@ -61,6 +62,7 @@ class CoreConfig:
     route_copies: RouteCopyConfig = field(default_factory=_hybrid_route_copies)  # 6 sampled speeds on the route
     idm_candidates: IDMCandidateConfig = field(default_factory=_hybrid_idm_candidates)  # PDM-Closed's, offset 0
     brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
+    route_priority: RoutePriorityConfig = field(default_factory=RoutePriorityConfig)  # low speed: route first (off)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     postprocess: PostprocessConfig = field(default_factory=PostprocessConfig)
     scorer: ScorerConfig = field(default_factory=_hybrid_scorer)  # + driven comfort

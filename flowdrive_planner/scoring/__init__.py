@@ -11,7 +11,13 @@ from flowdrive_planner.scoring.centerline import RouteCenterline, route_centerli
 from flowdrive_planner.scoring.context import DrivableArea, ObstacleForecast, RedLights, ScoringContext
 from flowdrive_planner.scoring.driven_comfort import DrivenHistory, driven_history
 from flowdrive_planner.scoring.forecast import ForecastConfig, build_scoring_context
-from flowdrive_planner.scoring.scorer import MetricBreakdown, ScorerConfig, ScoreResult, score_candidates
+from flowdrive_planner.scoring.scorer import (
+    MetricBreakdown,
+    ScorerConfig,
+    ScoreResult,
+    needs_emergency_brake,
+    score_candidates,
+)
 from flowdrive_planner.scoring.states import BoxPoint, ego_box_coords
 from flowdrive_planner.scoring.tracker import TrackerConfig, candidate_reference_poses, simulate
 from flowdrive_planner.state_index import StateIndex
@@ -34,6 +40,7 @@ __all__ = [
     "candidate_reference_poses",
     "driven_history",
     "ego_box_coords",
+    "needs_emergency_brake",
     "route_centerline",
     "score_candidates",
     "simulate",

@@ -37,7 +37,15 @@ from flowdrive_planner.scoring.states import ego_box_coords, grown_vehicle, spee
 from flowdrive_planner.state_index import NUM_STATE_CHANNELS
 from flowdrive_planner.validation import check_array, check_fields, check_non_negative, check_numbers
 
-__all__ = ["SCORER_MODES", "MetricBreakdown", "ScoreResult", "ScorerConfig", "ScorerMode", "score_candidates"]
+__all__ = [
+    "SCORER_MODES",
+    "MetricBreakdown",
+    "ScoreResult",
+    "ScorerConfig",
+    "ScorerMode",
+    "needs_emergency_brake",
+    "score_candidates",
+]
 
 ScorerMode = Literal["pdm_compat", "default"]
 SCORER_MODES: Tuple[str, ...] = typing.get_args(ScorerMode)
@@ -163,6 +171,14 @@ def _longest_admissible(flags: np.ndarray, collision_step: np.ndarray) -> int:
     return int(np.argmax(np.minimum(first_exit, collision_step)))
 
 
+def needs_emergency_brake(config: ScorerConfig, time_to_collision_s: float, ego_speed_mps: float) -> bool:
+    """Whether the emergency brake replaces a candidate whose first at-fault collision is ``time_to_collision_s``
+    [s] away (``inf``: none) while ego drives ``ego_speed_mps`` [m/s]."""
+    return bool(
+        time_to_collision_s <= config.emergency_brake_time_s and ego_speed_mps <= config.emergency_brake_max_speed_mps
+    )
+
+
 def score_candidates(
     states: np.ndarray,
     context: ScoringContext,
@@ -249,10 +265,7 @@ def score_candidates(
         best_index = _longest_admissible(flags, collisions.first_step)
     time_to_collision_s = collisions.first_step * context.dt
     ego_speed = float(speeds(context.ego_state))
-    emergency_brake = bool(
-        time_to_collision_s[best_index] <= config.emergency_brake_time_s
-        and ego_speed <= config.emergency_brake_max_speed_mps
-    )
+    emergency_brake = needs_emergency_brake(config, float(time_to_collision_s[best_index]), ego_speed)
     breakdown = MetricBreakdown(
         no_at_fault_collision=collisions.score,
         drivable_area_compliance=dac,
