@@ -3,7 +3,9 @@ plus the masked mean of the scene tokens, cross-attention to the scene tokens.
 
 The scene part is computed once per scene by :meth:`TrajectoryDecoder.prepare` (a :class:`DecoderCache`: the
 cross-attention keys/values of every block and the pooled context, at scene batch ``S``) and reused by
-:meth:`TrajectoryDecoder.forward` at every Euler step. The ``K`` candidates of a scene are consecutive rows and share
+:meth:`TrajectoryDecoder.forward` at every Euler step. Scene tokens padded in every scene of the batch are left out
+of the keys (they get zero attention weight anyway): a planning scene has 12 to 51 valid tokens of 107, so its
+cross-attention works on a third of the keys, and without a mask when none of the kept keys is padded. The ``K`` candidates of a scene are consecutive rows and share
 one cross-attention call, with ``K * (T + 1)`` queries against that scene's keys.
 
 Shapes: S scenes, K candidates per scene, B = S * K rows, T future steps, N scene tokens, D = hidden_dim,
@@ -28,6 +30,7 @@ __all__ = [
     "FinalLayer",
     "TimestepEmbedder",
     "TrajectoryDecoder",
+    "kept_keys",
     "masked_mean",
     "modulate",
     "timestep_embedding",
@@ -60,19 +63,38 @@ def masked_mean(tokens: torch.Tensor, padding: torch.Tensor) -> torch.Tensor:
 class DecoderCache:
     """What stays constant across Euler steps of one planning step, at scene batch ``S``.
 
-    ``cross_kv[i]`` = cross-attention (key, value) of block i, each ``[S, nh, N, dh]``; ``allowed`` =
-    ``[S, 1, 1, N]`` bool attention mask; ``pooled`` = ``[S, D]`` masked mean of the scene tokens (plus the ego
+    ``cross_kv[i]`` = cross-attention (key, value) of block i, each ``[S, nh, M, dh]`` over the ``M <= N`` scene
+    tokens that are valid in at least one scene (at least one token); ``allowed`` = ``[S, 1, 1, M]`` bool attention
+    mask over them, or None when every kept token is valid in every scene; ``pooled`` = ``[S, D]`` masked mean of the scene tokens (plus the ego
     kinematics embedding when enabled), added to the time embedding to form the adaLN condition.
     """
 
     cross_kv: Tuple[KeyValue, ...]
-    allowed: torch.Tensor
+    allowed: Optional[torch.Tensor]
     pooled: torch.Tensor
 
     def map(self, function: Callable[[torch.Tensor], torch.Tensor]) -> DecoderCache:
         """Apply ``function(tensor) -> tensor`` to every tensor."""
         f = function
-        return DecoderCache(tuple((f(k), f(v)) for k, v in self.cross_kv), f(self.allowed), f(self.pooled))
+        allowed = None if self.allowed is None else f(self.allowed)
+        return DecoderCache(tuple((f(k), f(v)) for k, v in self.cross_kv), allowed, f(self.pooled))
+
+
+def kept_keys(tokens: torch.Tensor, padding: torch.Tensor) -> Tuple[torch.Tensor, Optional[torch.Tensor]]:
+    """The cross-attention keys of ``tokens [S, N, D]`` (``padding [S, N]``, True = padded): the ``M`` tokens
+    valid in at least one scene ``[S, M, D]`` and their mask ``[S, 1, 1, M]`` (None when none of them is padded).
+
+    Leaving out a token padded in every scene changes no attention output: its weight is zero. Where no token is
+    valid at all, token 0 is kept; a scene without any valid key attends to its first kept token, which is zero
+    padding there, as :func:`allowed_keys` does on the full set.
+    """
+    keep = ~padding.all(dim=0)  # [N]
+    if not bool(keep.any()):
+        keep[0] = True
+    if not bool(keep.all()):
+        index = keep.nonzero().squeeze(1)  # [M]
+        tokens, padding = tokens.index_select(1, index), padding.index_select(1, index)  # [S, M, D], [S, M]
+    return tokens, (allowed_keys(padding) if bool(padding.any()) else None)
 
 
 class TimestepEmbedder(nn.Module):
@@ -106,10 +128,10 @@ class DiTBlock(nn.Module):
         self.mlp2 = nn.Sequential(nn.Linear(d, hidden), TanhGELU(), nn.Linear(hidden, d))
 
     def forward(
-        self, x: torch.Tensor, condition: torch.Tensor, kv: KeyValue, allowed: torch.Tensor, repeats: int
+        self, x: torch.Tensor, condition: torch.Tensor, kv: KeyValue, allowed: Optional[torch.Tensor], repeats: int
     ) -> torch.Tensor:
-        """``x [B, T + 1, D]``, ``condition [B, D]``; ``kv`` (each ``[S, nh, N, dh]``) and ``allowed
-        [S, 1, 1, N]`` at scene batch ``S``; ``repeats`` = K -> ``[B, T + 1, D]``."""
+        """``x [B, T + 1, D]``, ``condition [B, D]``; ``kv`` (each ``[S, nh, M, dh]``) and ``allowed
+        [S, 1, 1, M]`` (or None: no mask) at scene batch ``S``; ``repeats`` = K -> ``[B, T + 1, D]``."""
         modulation = self.adaLN_modulation(condition)  # [B, 6 * D]
         shift1, scale1, gate1, shift2, scale2, gate2 = modulation.chunk(6, dim=1)  # 6 x [B, D]
         self_attended = self.attn.self_attention(modulate(self.norm1(x), shift1, scale1))  # [B, T + 1, D]
@@ -183,8 +205,9 @@ class TrajectoryDecoder(nn.Module):
             if ego_kinematics is None:
                 raise ValueError("TrajectoryDecoder.prepare: decoder_sees_ego_kinematics needs ego_kinematics [S, 4]")
             pooled = pooled + self.ego_kinematics_emb(ego_kinematics)  # [S, D]
-        kv = tuple(block.cross_attn.project_key_value(tokens) for block in self.dit_blocks)  # 2 x [S, nh, N, dh]
-        return DecoderCache(kv, allowed_keys(padding), pooled)  # allowed [S, 1, 1, N]
+        keys, allowed = kept_keys(tokens, padding)  # [S, M, D], [S, 1, 1, M] or None
+        kv = tuple(block.cross_attn.project_key_value(keys) for block in self.dit_blocks)  # 2 x [S, nh, M, dh]
+        return DecoderCache(kv, allowed, pooled)
 
     def forward(self, sample: torch.Tensor, time: torch.Tensor, cache: DecoderCache, repeats: int = 1) -> torch.Tensor:
         """``sample [B, T + 1, 4]``, ``time [B]`` (already scaled), ``cache`` at scene batch ``S``, ``repeats`` = K

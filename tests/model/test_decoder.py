@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from flowdrive_planner.model import FlowDriveNet, ModelConfig, SceneContext
-from flowdrive_planner.model.decoder import masked_mean, modulate, timestep_embedding
+from flowdrive_planner.model.decoder import kept_keys, masked_mean, modulate, timestep_embedding
 from flowdrive_planner.model.layers import allowed_keys
 from tests.model.scenes import random_scene, scene_batch, shared_net
 
@@ -73,6 +73,43 @@ def test_cache_and_repeat_interleave_match_separate_calls(config: ModelConfig) -
             torch.testing.assert_close(net.velocity(x[rows], t[rows], alone), cached[rows], rtol=0, atol=1e-5)
         nested = context.repeat_interleave(2).repeat_interleave(2)
         assert torch.equal(net.velocity(x, t, nested), cached)
+
+
+def test_kept_keys_leave_out_the_tokens_padded_in_every_scene() -> None:
+    tokens = torch.arange(3 * 5 * 2, dtype=torch.float32).reshape(3, 5, 2)
+    padding = torch.tensor(
+        [[False, True, False, True, True], [True, True, False, True, False], [True, True, True, True, True]]
+    )
+    keys, allowed = kept_keys(tokens, padding)
+    assert torch.equal(keys, tokens[:, [0, 2, 4]])  # columns 1 and 3 are padded everywhere
+    assert allowed is not None and allowed.shape == (3, 1, 1, 3)
+    assert allowed[:, 0, 0].tolist() == [[True, True, False], [False, True, True], [True, False, False]]
+    keys, allowed = kept_keys(tokens[:1], torch.tensor([[False, True, False, True, True]]))
+    assert torch.equal(keys, tokens[:1, [0, 2]]) and allowed is None  # one scene: its valid tokens, no mask
+    keys, allowed = kept_keys(tokens[2:], padding[2:])  # nothing valid: token 0, attended alone
+    assert torch.equal(keys, tokens[2:, :1]) and allowed is not None and allowed.tolist() == [[[[True]]]]
+    keys, allowed = kept_keys(tokens, torch.zeros(3, 5, dtype=torch.bool))
+    assert torch.equal(keys, tokens) and allowed is None
+
+
+def test_a_scene_without_valid_tokens_beside_others_matches_the_full_key_set() -> None:
+    net = shared_net(1, ModelConfig())
+    features = scene_batch(range(2))
+    generator = torch.Generator().manual_seed(1)
+    x = torch.randn(2, 40, 4, generator=generator)
+    t = torch.rand(2, generator=generator)
+    with torch.no_grad():
+        context = net.encode(features)
+        empty = context.scene_mask.clone()
+        empty[1] = True  # scene 1 sees no scene token at all (its tokens are zero, as the encoder pads)
+        tokens = context.scene_tokens * (~empty).unsqueeze(-1)
+        context = SceneContext(
+            tokens, empty, context.scene_ego_pose, context.scene_ego_state, net.decoder.prepare(tokens, empty)
+        )
+        assert context.cache.cross_kv[0][0].shape[2] == int((~empty[0]).sum())  # scene 0's valid tokens only
+        torch.testing.assert_close(
+            net.velocity(x, t, context), velocity_recomputed(net, x, t, context), rtol=0, atol=1e-5
+        )
 
 
 def test_timestep_embedding_closed_form() -> None:
