@@ -5,8 +5,9 @@ The scene part is computed once per scene by :meth:`TrajectoryDecoder.prepare` (
 cross-attention keys/values of every block and the pooled context, at scene batch ``S``) and reused by
 :meth:`TrajectoryDecoder.forward` at every Euler step. Scene tokens padded in every scene of the batch are left out
 of the keys (they get zero attention weight anyway): a planning scene has 12 to 51 valid tokens of 107, so its
-cross-attention works on a third of the keys, and without a mask when none of the kept keys is padded. The ``K`` candidates of a scene are consecutive rows and share
-one cross-attention call, with ``K * (T + 1)`` queries against that scene's keys.
+cross-attention works on a third of the keys, and without a mask when none of the kept keys is padded. The ``K``
+candidates of a scene are consecutive rows and share one cross-attention call, with ``K * (T + 1)`` queries against
+that scene's keys.
 
 Shapes: S scenes, K candidates per scene, B = S * K rows, T future steps, N scene tokens, D = hidden_dim,
 F = time_frequency_dim, nh heads, dh = D / nh.
@@ -65,8 +66,9 @@ class DecoderCache:
 
     ``cross_kv[i]`` = cross-attention (key, value) of block i, each ``[S, nh, M, dh]`` over the ``M <= N`` scene
     tokens that are valid in at least one scene (at least one token); ``allowed`` = ``[S, 1, 1, M]`` bool attention
-    mask over them, or None when every kept token is valid in every scene; ``pooled`` = ``[S, D]`` masked mean of the scene tokens (plus the ego
-    kinematics embedding when enabled), added to the time embedding to form the adaLN condition.
+    mask over them, or None when every kept token is valid in every scene; ``pooled`` = ``[S, D]`` masked mean of
+    the scene tokens (plus the ego kinematics embedding when enabled), added to the time embedding to form the adaLN
+    condition.
     """
 
     cross_kv: Tuple[KeyValue, ...]
