@@ -7,6 +7,7 @@ threads and allocator, as in ``flowdrive simulate``). Scenario generation and sc
     PYTHONPATH=. .venv/bin/python benchmarks/closed_loop.py [--suite synthetic-val]
         [--types starting_left_turn,following_lane_with_lead,nudging_around_parked_vehicle] [--steps 150]
         [--planners flowdrive_star,flowdrive,pdm_closed,idm] [--threads 1] [--checkpoint model.pt]
+        [--core default] [--core-set network_interval_steps=5]
 
 Per planner: planner CPU seconds per simulated second (``time.process_time`` around its calls) and the whole loop's
 (planner + scene building, tracking, agents; ``initialize`` included), the median and 95th percentile of its calls'
@@ -25,6 +26,7 @@ from typing import Dict, List, Mapping, Sequence
 
 import numpy as np
 
+from flowdrive_planner.cli.planner_arguments import add_planner_arguments, planner_options
 from flowdrive_planner.cpu_runtime import configure_process
 from flowdrive_planner.planning.stages import CORE_STAGES, stage_series
 from flowdrive_planner.world.simulation.baselines import make_planner
@@ -140,19 +142,19 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=150, help="simulated steps of 0.1 s per scenario")
     parser.add_argument("--planners", default=DEFAULT_PLANNERS, help="comma-separated planner names")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of this process")
-    parser.add_argument("--checkpoint", default=None, help="flowdrive checkpoint (default: the shipped model)")
+    add_planner_arguments(parser)  # --checkpoint, --core, --core-set, ... of the FlowDrive planners
     args = parser.parse_args()
     configure_process(args.threads)
     types = [name.strip() for name in args.types.split(",") if name.strip()]
     cases, _ = load_suite(args.suite, per_type=1, only_types=types)
     scenarios = [generate_scenario(case.seed, case.scenario_type) for case in cases]
-    options = {} if args.checkpoint is None else {"checkpoint": args.checkpoint}
+    options = planner_options(args)
     results = {}
     for name in [name.strip() for name in args.planners.split(",") if name.strip()]:
         results[name] = run_planner(name, scenarios, args.steps, options)
     print(
         f"closed loop on {args.suite}: {', '.join(types)}; {args.steps} steps of {STEP_S:g} s each, non-reactive, "
-        f"{args.threads} torch thread(s), one process"
+        f"{args.threads} torch thread(s), one process; core {args.core} {' '.join(args.core_set)}".rstrip()
     )
     print("\n".join(summary_table(results, len(scenarios))))
     stages = stage_table(results)

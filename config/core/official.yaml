@@ -6,6 +6,7 @@ defaults:
   - default
   - _self_
 keep_previous_plan: false
+network_interval_steps: 1
 brake_candidate: false
 idm_candidates:
   enabled: false

@@ -17,6 +17,11 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
 With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
 
+With ``network_interval_steps`` N > 1, steps 1-4 run at every N-th step only: in between, the samples of the last
+network step, re-timed to now and expressed in the current ego frame (``planning/previous_plan.py``), stand in for
+new ones. Everything after them (rule-based candidates, scoring, selection, the emergency brake) runs every step on
+the current scene. On such a step the ``sample`` stage time is the re-timing.
+
 With ``route_copies``, ``idm_candidates`` or ``brake_candidate`` on, rule-based candidates (route-following copies of
 samples, PDM-Closed's IDM proposals, the brake plan) are scored after the sampled ones
 (``planning/rule_candidates.py``).
@@ -157,6 +162,7 @@ class FlowDriveCore:
         self.device = torch.device(device) if device is not None else _network_device(net)
         self.collided: FrozenSet[str] = frozenset()
         self.previous: Optional[DrivenPlan] = None  # the last returned plan (kept with keep_previous_plan)
+        self.samples: Optional[DrivenPlan] = None  # the last network step's samples (network_interval_steps > 1)
         self.run_start_s: Optional[float] = None  # [s] scene time of the first step since reset (driven comfort)
         self.budget = BudgetGuard(self.config.budget)
         self.rules = RuleCandidates(
@@ -194,10 +200,11 @@ class FlowDriveCore:
         return cls(net.to(device), config, device=device, **components)
 
     def reset(self) -> None:
-        """Forget the obstacles collided with so far, the previous plan and the run's start time, and go back to
-        budget level 0 (call at the start of a scenario)."""
+        """Forget the obstacles collided with so far, the previous plan, the kept samples and the run's start time,
+        and go back to budget level 0 (call at the start of a scenario)."""
         self.collided = frozenset()
         self.previous = None
+        self.samples = None
         self.run_start_s = None
         self.budget.reset()
 
@@ -242,6 +249,56 @@ class FlowDriveCore:
                 raise _PlanningError(
                     f"no route: none of the {len(scene.route_roadblock_ids)} route roadblocks has a lane in the map"
                 )
+        now = float(scene.ego.time_s[-1])
+        reused = self._reused_samples(now, np.asarray(scene.ego.pose, dtype=np.float64))
+        if reused is None:
+            candidates = self._sampled_candidates(scene, generator, progress, timer)  # [K, T, 3] ego frame
+        else:
+            with timer("sample"):
+                candidates = reused
+        with timer("postprocess"):
+            scored = config.mode == "flowdrive_star" or config.score_single_candidate
+            sources: Tuple[str, ...] = ("sampled",) * len(candidates)
+            if scored:
+                candidates, sources = with_rule_candidates(
+                    candidates, scene, progress.route, progress.lane, self.rules, self.times_s, self.collided
+                )  # [K + N, T, 3]: the sampled ones first
+            if scored and config.keep_previous_plan and self.previous is not None:
+                kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
+                candidates = np.concatenate([kept[None], candidates])  # [K + 1, T, 3], the kept plan first
+                sources = ("previous", *sources)
+            progress.candidates, progress.sources = candidates, sources
+        outcome: Optional[ScoringOutcome] = None
+        if scored:
+            with timer("score"):
+                centerline = None if progress.route is None else progress.route.points
+                outcome = self.scorer(scene, candidates, centerline, self.collided, self.run_start_s)
+                progress.outcome = outcome
+                self.collided = outcome.collided
+            for name, value in outcome.timings_ms.items():
+                progress.timings_ms[f"score.{name}"] = value
+        with timer("select"):
+            return self._select(scene, candidates, outcome, progress)
+
+    def _reused_samples(self, now_s: float, ego_pose: np.ndarray) -> Optional[np.ndarray]:
+        """The kept samples re-timed to ``now_s`` in the frame of ``ego_pose [3]`` -> ``[K, T, 3]``, or None when
+        this step runs the network (interval 1, nothing kept, or the kept ones are ``network_interval_steps``
+        steps old or from the future)."""
+        interval = self.config.network_interval_steps
+        kept = self.samples
+        if interval == 1 or kept is None:
+            return None
+        age_s = now_s - float(kept.time_s[0])
+        if not 0.0 < age_s < (interval - 0.5) * self.config.dt_s:
+            return None
+        return retimed_candidate(kept, now_s, self.times_s[1:], ego_pose)
+
+    def _sampled_candidates(
+        self, scene: Scene, generator: Optional[torch.Generator], progress: _Progress, timer: StageTimer
+    ) -> np.ndarray:
+        """Steps 1-4: features, encode, sample, post-process -> ``[K, T, 3]`` candidates in the ego frame (kept,
+        with absolute times, for the next steps when ``network_interval_steps > 1``)."""
+        config = self.config
         with timer("features"):
             features = self.feature_builder(scene).to(self.device)
         with torch.inference_mode():
@@ -269,29 +326,12 @@ class FlowDriveCore:
             candidates = processed.detach().cpu().numpy().astype(np.float64)
             if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
                 raise _PlanningError("non-finite or misshapen candidates after post-processing")
-            scored = config.mode == "flowdrive_star" or config.score_single_candidate
-            sources: Tuple[str, ...] = ("sampled",) * len(candidates)
-            if scored:
-                candidates, sources = with_rule_candidates(
-                    candidates, scene, progress.route, progress.lane, self.rules, self.times_s, self.collided
-                )  # [K + N, T, 3]: the sampled ones first
-            if scored and config.keep_previous_plan and self.previous is not None:
-                now = float(scene.ego.time_s[-1])
-                kept = retimed_candidate(self.previous, now, self.times_s[1:], scene.ego.pose)
-                candidates = np.concatenate([kept[None], candidates])  # [K + 1, T, 3], the kept plan first
-                sources = ("previous", *sources)
-            progress.candidates, progress.sources = candidates, sources
-        outcome: Optional[ScoringOutcome] = None
-        if scored:
-            with timer("score"):
-                centerline = None if progress.route is None else progress.route.points
-                outcome = self.scorer(scene, candidates, centerline, self.collided, self.run_start_s)
-                progress.outcome = outcome
-                self.collided = outcome.collided
-            for name, value in outcome.timings_ms.items():
-                progress.timings_ms[f"score.{name}"] = value
-        with timer("select"):
-            return self._select(scene, candidates, outcome, progress)
+            if config.network_interval_steps > 1:
+                ego_pose = np.asarray(scene.ego.pose, dtype=np.float64)
+                start = np.broadcast_to(ego_pose, (len(candidates), 1, 3))
+                poses = np.concatenate([start, local_to_global_poses(candidates, ego_pose)], axis=1)  # [K, T+1, 3]
+                self.samples = DrivenPlan(float(scene.ego.time_s[-1]) + self.times_s, poses)
+        return candidates
 
     def _select(
         self, scene: Scene, candidates: np.ndarray, outcome: Optional[ScoringOutcome], progress: _Progress

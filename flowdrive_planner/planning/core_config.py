@@ -59,6 +59,7 @@ class CoreConfig:
     require_route: bool = True  # no route lane in the map view: brake plan
     map_check_radius_m: float = 50.0  # [m]
     keep_previous_plan: bool = False  # offer the last returned plan, re-timed, as candidate 0 (planning/previous_plan)
+    network_interval_steps: int = 1  # [steps] run the network every this many steps; in between, its samples re-timed
     route_copies: RouteCopyConfig = field(default_factory=_hybrid_route_copies)  # 6 sampled speeds on the route
     idm_candidates: IDMCandidateConfig = field(default_factory=_hybrid_idm_candidates)  # PDM-Closed's, offset 0
     brake_candidate: bool = False  # also score the fallback brake plan (last candidate; scored modes)
@@ -74,6 +75,7 @@ class CoreConfig:
     def __post_init__(self) -> None:
         check_types(self)
         check_int("CoreConfig.horizon_steps", self.horizon_steps, minimum=3)
+        check_int("CoreConfig.network_interval_steps", self.network_interval_steps, minimum=1)
         check_fields(self, check_positive, ("dt_s", "default_speed_limit_mps", "map_check_radius_m"))
         if abs(self.postprocess.dt_s - self.dt_s) > 1e-12 or abs(self.forecast.dt - self.dt_s) > 1e-12:
             raise ValueError(
