@@ -17,10 +17,10 @@ The numbered steps (``docs/planning.md``), each an injected component with a def
 With ``keep_previous_plan`` the plan returned at the previous step, re-timed to now, joins the scored candidates
 as candidate 0 (``planning/previous_plan.py``): a new sample replaces it only by scoring strictly better.
 
-With ``network_interval_steps`` N > 1, steps 1-4 run at every N-th step only: in between, the samples of the last
-network step, re-timed to now and expressed in the current ego frame (``planning/previous_plan.py``), stand in for
-new ones. Everything after them (rule-based candidates, scoring, selection, the emergency brake) runs every step on
-the current scene. On such a step the ``sample`` stage time is the re-timing.
+With ``network_interval_steps`` N > 1, steps 1-3 run at every N-th step only: in between, the samples of the last
+network step, re-timed to now and re-anchored at ego (``planning/sample_reuse.py``), stand in for new ones.
+Everything after them (post-processing, rule-based candidates, scoring, selection, the emergency brake) runs every
+step on the current scene. On such a step the ``sample`` stage time is the re-timing.
 
 With ``route_copies``, ``idm_candidates`` or ``brake_candidate`` on, rule-based candidates (route-following copies of
 samples, PDM-Closed's IDM proposals, the brake plan) are scored after the sampled ones
@@ -60,6 +60,7 @@ from flowdrive_planner.planning.postprocess import Postprocessor
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
 from flowdrive_planner.planning.route_priority import prioritized_index
 from flowdrive_planner.planning.rule_candidates import RuleCandidates, with_rule_candidates
+from flowdrive_planner.planning.sample_reuse import reanchored_samples
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Lane, Scene
@@ -250,12 +251,14 @@ class FlowDriveCore:
                     f"no route: none of the {len(scene.route_roadblock_ids)} route roadblocks has a lane in the map"
                 )
         now = float(scene.ego.time_s[-1])
-        reused = self._reused_samples(now, np.asarray(scene.ego.pose, dtype=np.float64))
+        reused = self._reused_samples(now)
         if reused is None:
-            candidates = self._sampled_candidates(scene, generator, progress, timer)  # [K, T, 3] ego frame
+            local = self._network_samples(scene, generator, progress, timer)  # [K, T, 3] ego frame
         else:
             with timer("sample"):
-                candidates = reused
+                local = reused
+        with timer("postprocess"):
+            candidates = self._postprocessed(local, scene, progress)  # [K, T, 3]
         with timer("postprocess"):
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
             sources: Tuple[str, ...] = ("sampled",) * len(candidates)
@@ -280,10 +283,10 @@ class FlowDriveCore:
         with timer("select"):
             return self._select(scene, candidates, outcome, progress)
 
-    def _reused_samples(self, now_s: float, ego_pose: np.ndarray) -> Optional[np.ndarray]:
-        """The kept samples re-timed to ``now_s`` in the frame of ``ego_pose [3]`` -> ``[K, T, 3]``, or None when
-        this step runs the network (interval 1, nothing kept, or the kept ones are ``network_interval_steps``
-        steps old or from the future)."""
+    def _reused_samples(self, now_s: float) -> Optional[torch.Tensor]:
+        """The kept samples re-timed to ``now_s`` and re-anchored at ego (``planning/sample_reuse.py``) ->
+        ``[K, T, 3]`` ego frame, float64; None when this step runs the network (interval 1, nothing kept, or the
+        kept ones ``network_interval_steps`` steps old or from the future)."""
         interval = self.config.network_interval_steps
         kept = self.samples
         if interval == 1 or kept is None:
@@ -291,13 +294,13 @@ class FlowDriveCore:
         age_s = now_s - float(kept.time_s[0])
         if not 0.0 < age_s < (interval - 0.5) * self.config.dt_s:
             return None
-        return retimed_candidate(kept, now_s, self.times_s[1:], ego_pose)
+        return torch.from_numpy(reanchored_samples(kept, now_s, self.times_s[1:]))
 
-    def _sampled_candidates(
+    def _network_samples(
         self, scene: Scene, generator: Optional[torch.Generator], progress: _Progress, timer: StageTimer
-    ) -> np.ndarray:
-        """Steps 1-4: features, encode, sample, post-process -> ``[K, T, 3]`` candidates in the ego frame (kept,
-        with absolute times, for the next steps when ``network_interval_steps > 1``)."""
+    ) -> torch.Tensor:
+        """Steps 1-3: features, encode, sample, decode -> ``[K, T, 3]`` ego-frame samples, float64 (kept, as global
+        poses with absolute times, for the next steps when ``network_interval_steps > 1``)."""
         config = self.config
         with timer("features"):
             features = self.feature_builder(scene).to(self.device)
@@ -320,17 +323,22 @@ class FlowDriveCore:
                 raise _PlanningError(
                     f"non-finite candidates from the sampler ({int((~torch.isfinite(local)).sum())} values)"
                 )
-            speed_limit = speed_limit_at_ego(progress.lane, config.default_speed_limit_mps)
-            velocity = torch.tensor(np.array(scene.ego.velocity[-1]), dtype=torch.float64)  # scene arrays: read-only
-            processed = self.postprocessor(local, velocity, speed_limit)
-            candidates = processed.detach().cpu().numpy().astype(np.float64)
-            if candidates.shape != local.shape or not np.all(np.isfinite(candidates)):
-                raise _PlanningError("non-finite or misshapen candidates after post-processing")
             if config.network_interval_steps > 1:
                 ego_pose = np.asarray(scene.ego.pose, dtype=np.float64)
-                start = np.broadcast_to(ego_pose, (len(candidates), 1, 3))
-                poses = np.concatenate([start, local_to_global_poses(candidates, ego_pose)], axis=1)  # [K, T+1, 3]
+                start = np.broadcast_to(ego_pose, (local.shape[0], 1, 3))
+                poses = np.concatenate([start, local_to_global_poses(local.numpy(), ego_pose)], axis=1)  # [K, T+1, 3]
                 self.samples = DrivenPlan(float(scene.ego.time_s[-1]) + self.times_s, poses)
+        return local
+
+    def _postprocessed(self, local: torch.Tensor, scene: Scene, progress: _Progress) -> np.ndarray:
+        """Step 4 on ego-frame samples ``[K, T, 3]``: smoothing and acceleration bounds from ego's current
+        velocity, the speed limit of the lane under ego -> ``[K, T, 3]`` float64."""
+        speed_limit = speed_limit_at_ego(progress.lane, self.config.default_speed_limit_mps)
+        velocity = torch.tensor(np.array(scene.ego.velocity[-1]), dtype=torch.float64)  # scene arrays: read-only
+        processed = self.postprocessor(local, velocity, speed_limit)
+        candidates = processed.detach().cpu().numpy().astype(np.float64)
+        if candidates.shape != tuple(local.shape) or not np.all(np.isfinite(candidates)):
+            raise _PlanningError("non-finite or misshapen candidates after post-processing")
         return candidates
 
     def _select(

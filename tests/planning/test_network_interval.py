@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, List, Optional
 
 import numpy as np
@@ -9,11 +10,21 @@ import pytest
 import torch
 
 from flowdrive_planner.planning import CoreConfig, FlowDriveCore
-from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
+from flowdrive_planner.planning.previous_plan import DrivenPlan
+from flowdrive_planner.planning.sample_reuse import reanchored_samples
+from flowdrive_planner.scene import Scene
 
 from .scenes import lead_vehicle_scene, small_net
 from .test_core import TIMES, encode_local, profile
-from .test_previous_plan import one_step_later
+
+
+def one_step_later(scene: Scene, distance_m: float, lateral_m: float = 0.0) -> Scene:
+    """The scene 0.1 s later with ego moved ``distance_m`` along +x and ``lateral_m`` along +y (agents unchanged)."""
+    ego = scene.ego
+    rear_axle = ego.rear_axle.copy()
+    rear_axle[:, 0] += distance_m
+    rear_axle[:, 1] += lateral_m
+    return dataclasses.replace(scene, ego=dataclasses.replace(ego, time_s=ego.time_s + 0.1, rear_axle=rear_axle))
 
 
 class CountingSampler:
@@ -38,16 +49,17 @@ def test_the_network_runs_every_nth_step_and_the_steps_between_drive_its_samples
     scene = lead_vehicle_scene(ego_speed=8.0, lead_gap_m=60.0, lead_speed=8.0)
     first = core.plan(scene)
     assert sampler.calls == 1 and first.candidates is not None and {"encode", "sample"} <= set(first.timings_ms)
-    kept = DrivenPlan(first.times_s + float(scene.ego.time_s[-1]), core.samples.poses)  # type: ignore[union-attr]
-    for _ in (1, 2):  # 0.1 s and 0.2 s later: no network call, the first samples re-timed
-        scene = one_step_later(scene, distance_m=0.8)
+    kept = core.samples
+    assert kept is not None and kept.poses.shape == (2, 41, 3)  # the decoded samples, ego's pose first
+    for lateral_m in (0.0, 0.5):  # 0.1 s and 0.2 s later: no network call, the first samples re-timed
+        scene = one_step_later(scene, distance_m=0.8, lateral_m=lateral_m)
         plan = core.plan(scene)
         assert sampler.calls == 1 and "encode" not in plan.timings_ms and plan.timings_ms["sample"] >= 0.0
-        expected = retimed_candidate(kept, float(scene.ego.time_s[-1]), TIMES, scene.ego.pose)
         assert plan.candidates is not None and plan.candidate_sources == ("sampled", "sampled")
-        np.testing.assert_allclose(plan.candidates, expected, atol=1e-12)
-        # ego moved 0.8 m per step, as fast as the 8 m/s sample: that sample now starts 0.8 m ahead again
+        # re-anchored at ego: the 8 m/s sample starts 0.8 m ahead of ego, even after ego moved 0.5 m sideways
         np.testing.assert_allclose(plan.candidates[0, :, 0], 8.0 * TIMES, atol=1e-6)
+        np.testing.assert_allclose(plan.candidates[0, :, 1:], 0.0, atol=1e-9)
+        assert np.all(np.diff(plan.candidates[1, :, 0]) < 0.8 + 1e-9)  # the 6 m/s one, braked to from ego's 8 m/s
     scene = one_step_later(scene, distance_m=0.8)
     third = core.plan(scene)  # 0.3 s after the network step: the network again, now at 6 m/s
     assert sampler.calls == 2 and "encode" in third.timings_ms
@@ -100,6 +112,33 @@ def test_reuse_gives_the_same_plans_as_the_network_when_it_would_return_the_same
     for every, reused in zip(plans[1], plans[3]):
         assert every.chosen_index == reused.chosen_index
         np.testing.assert_allclose(reused.poses[:-1], every.poses[:-1], atol=1e-3)
+
+
+def test_reanchoring_gives_each_plan_its_motion_from_now_on_closed_forms() -> None:
+    times = np.arange(41) * 0.1
+    straight = np.stack([10.0 * times * np.cos(0.3) + 5.0, 10.0 * times * np.sin(0.3) - 2.0, np.full(41, 0.3)], -1)
+    speed, yaw_rate = 6.0, 0.4  # a circle through the origin, heading 0 at t = 0
+    circle = np.stack(
+        [
+            speed / yaw_rate * np.sin(yaw_rate * times),
+            speed / yaw_rate * (1 - np.cos(yaw_rate * times)),
+            yaw_rate * times,
+        ],
+        -1,
+    )
+    offsets = np.arange(1, 40) * 0.1  # now + offsets stays on the grid: exact
+    relative = reanchored_samples(DrivenPlan(times + 100.0, np.stack([straight, circle])), 100.1, offsets)
+    assert relative.shape == (2, 39, 3)
+    np.testing.assert_allclose(relative[0], np.stack([10.0 * offsets, 0 * offsets, 0 * offsets], -1), atol=1e-9)
+    arc = np.stack(
+        [
+            speed / yaw_rate * np.sin(yaw_rate * offsets),
+            speed / yaw_rate * (1 - np.cos(yaw_rate * offsets)),
+            yaw_rate * offsets,
+        ],
+        -1,
+    )
+    np.testing.assert_allclose(relative[1], arc, atol=1e-9)  # the same turn ahead, wherever it is driven from
 
 
 def test_a_bad_interval_is_refused() -> None:
