@@ -259,7 +259,6 @@ class FlowDriveCore:
                 local = reused
         with timer("postprocess"):
             candidates = self._postprocessed(local, scene, progress)  # [K, T, 3]
-        with timer("postprocess"):
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
             sources: Tuple[str, ...] = ("sampled",) * len(candidates)
             if scored:
