@@ -60,7 +60,7 @@ from flowdrive_planner.planning.postprocess import Postprocessor
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
 from flowdrive_planner.planning.route_priority import prioritized_index
 from flowdrive_planner.planning.rule_candidates import RuleCandidates, with_rule_candidates
-from flowdrive_planner.planning.sample_reuse import reanchored_samples
+from flowdrive_planner.planning.sample_reuse import SampleReuse
 from flowdrive_planner.planning.score import CandidateScorer, PdmCandidateScorer, ScoringOutcome
 from flowdrive_planner.planning.stage_timer import StageTimer
 from flowdrive_planner.scene import Lane, Scene
@@ -163,7 +163,7 @@ class FlowDriveCore:
         self.device = torch.device(device) if device is not None else _network_device(net)
         self.collided: FrozenSet[str] = frozenset()
         self.previous: Optional[DrivenPlan] = None  # the last returned plan (kept with keep_previous_plan)
-        self.samples: Optional[DrivenPlan] = None  # the last network step's samples (network_interval_steps > 1)
+        self.reuse = SampleReuse(self.config.network_interval_steps, self.times_s)  # network_interval_steps > 1
         self.run_start_s: Optional[float] = None  # [s] scene time of the first step since reset (driven comfort)
         self.budget = BudgetGuard(self.config.budget)
         self.rules = RuleCandidates(
@@ -205,7 +205,7 @@ class FlowDriveCore:
         and go back to budget level 0 (call at the start of a scenario)."""
         self.collided = frozenset()
         self.previous = None
-        self.samples = None
+        self.reuse.reset()
         self.run_start_s = None
         self.budget.reset()
 
@@ -251,12 +251,11 @@ class FlowDriveCore:
                     f"no route: none of the {len(scene.route_roadblock_ids)} route roadblocks has a lane in the map"
                 )
         now = float(scene.ego.time_s[-1])
-        reused = self._reused_samples(now)
-        if reused is None:
+        if (reused := self.reuse.reused(now)) is None:
             local = self._network_samples(scene, generator, progress, timer)  # [K, T, 3] ego frame
         else:
             with timer("sample"):
-                local = reused
+                local = torch.from_numpy(reused)
         with timer("postprocess"):
             candidates = self._postprocessed(local, scene, progress)  # [K, T, 3]
             scored = config.mode == "flowdrive_star" or config.score_single_candidate
@@ -277,30 +276,15 @@ class FlowDriveCore:
                 outcome = self.scorer(scene, candidates, centerline, self.collided, self.run_start_s)
                 progress.outcome = outcome
                 self.collided = outcome.collided
-            for name, value in outcome.timings_ms.items():
-                progress.timings_ms[f"score.{name}"] = value
+            progress.timings_ms.update({f"score.{name}": value for name, value in outcome.timings_ms.items()})
         with timer("select"):
             return self._select(scene, candidates, outcome, progress)
-
-    def _reused_samples(self, now_s: float) -> Optional[torch.Tensor]:
-        """The kept samples re-timed to ``now_s`` and re-anchored at ego (``planning/sample_reuse.py``) ->
-        ``[K, T, 3]`` ego frame, float64; None when this step runs the network (interval 1, nothing kept, or the
-        kept ones ``network_interval_steps`` steps old or from the future)."""
-        interval = self.config.network_interval_steps
-        kept = self.samples
-        if interval == 1 or kept is None:
-            return None
-        age_s = now_s - float(kept.time_s[0])
-        if not 0.0 < age_s < (interval - 0.5) * self.config.dt_s:
-            return None
-        return torch.from_numpy(reanchored_samples(kept, now_s, self.times_s[1:]))
 
     def _network_samples(
         self, scene: Scene, generator: Optional[torch.Generator], progress: _Progress, timer: StageTimer
     ) -> torch.Tensor:
         """Steps 1-3: features, encode, sample, decode -> ``[K, T, 3]`` ego-frame samples, float64 (kept, as global
         poses with absolute times, for the next steps when ``network_interval_steps > 1``)."""
-        config = self.config
         with timer("features"):
             features = self.feature_builder(scene).to(self.device)
         with torch.inference_mode():
@@ -311,22 +295,18 @@ class FlowDriveCore:
                 sampler = self.sampler if level == 0 else self._degraded_samplers[level - 1]
                 normalized = sampler(self.net, context, generator)
         with timer("postprocess"):
-            expected = (1, config.horizon_steps, 4)
+            steps = self.config.horizon_steps
+            expected = (1, steps, 4)
             if normalized.dim() != 4 or (normalized.shape[0], *normalized.shape[2:]) != expected:
                 raise _PlanningError(
-                    f"sampler: expected candidates of shape [1, K, {config.horizon_steps}, 4], "
-                    f"got {list(normalized.shape)}"
+                    f"sampler: expected candidates of shape [1, K, {steps}, 4], got {list(normalized.shape)}"
                 )
             local = decode_candidates(normalized[0].to("cpu", torch.float64), self.net.state_normalizer)
             if not bool(torch.isfinite(local).all()):
                 raise _PlanningError(
                     f"non-finite candidates from the sampler ({int((~torch.isfinite(local)).sum())} values)"
                 )
-            if config.network_interval_steps > 1:
-                ego_pose = np.asarray(scene.ego.pose, dtype=np.float64)
-                start = np.broadcast_to(ego_pose, (local.shape[0], 1, 3))
-                poses = np.concatenate([start, local_to_global_poses(local.numpy(), ego_pose)], axis=1)  # [K, T+1, 3]
-                self.samples = DrivenPlan(float(scene.ego.time_s[-1]) + self.times_s, poses)
+            self.reuse.keep(float(scene.ego.time_s[-1]), np.asarray(scene.ego.pose), local.numpy())
         return local
 
     def _postprocessed(self, local: torch.Tensor, scene: Scene, progress: _Progress) -> np.ndarray:

@@ -15,12 +15,14 @@ measurements it gave jerk failures at the end of two runs (``docs/results.md``).
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
-from flowdrive_planner.geometry import wrap_angle
+from flowdrive_planner.geometry import local_to_global_poses, wrap_angle
 from flowdrive_planner.planning.previous_plan import DrivenPlan, retimed_candidate
 
-__all__ = ["reanchored_samples"]
+__all__ = ["SampleReuse", "reanchored_samples"]
 
 
 def reanchored_samples(samples: DrivenPlan, now_s: float, offsets_s: np.ndarray) -> np.ndarray:
@@ -39,3 +41,43 @@ def reanchored_samples(samples: DrivenPlan, now_s: float, offsets_s: np.ndarray)
     x = cos * delta[..., 0] + sin * delta[..., 1]
     y = -sin * delta[..., 0] + cos * delta[..., 1]
     return np.stack([x, y, wrap_angle(poses[:, 1:, 2] - anchor[..., 2])], axis=-1)  # [K, T, 3]
+
+
+class SampleReuse:
+    """The kept samples of the last network step and the rule for using them (one per core; reset per run).
+
+    Args:
+        interval_steps: ``network_interval_steps`` (1: nothing is kept, the network runs every step).
+        times_s: ``[T+1]`` plan times [s] from 0, ``dt_s`` apart.
+    """
+
+    def __init__(self, interval_steps: int, times_s: np.ndarray) -> None:
+        self.interval_steps = int(interval_steps)
+        self.times_s = np.asarray(times_s, dtype=np.float64)
+        self.samples: Optional[DrivenPlan] = None  # global poses [K, T+1, 3] (ego's pose first), absolute times
+
+    def reset(self) -> None:
+        """Forget the kept samples (a new run)."""
+        self.samples = None
+
+    def keep(self, now_s: float, ego_pose: np.ndarray, local: np.ndarray) -> None:
+        """Keep the decoded samples ``local [K, T, 3]`` (ego frame at ``ego_pose [3]``, time ``now_s``)."""
+        if self.interval_steps == 1:
+            return
+        ego_pose = np.asarray(ego_pose, dtype=np.float64)
+        start = np.broadcast_to(ego_pose, (local.shape[0], 1, 3))
+        poses = np.concatenate([start, local_to_global_poses(local, ego_pose)], axis=1)  # [K, T+1, 3]
+        self.samples = DrivenPlan(now_s + self.times_s, poses)
+
+    def reused(self, now_s: float) -> Optional[np.ndarray]:
+        """The kept samples re-timed to ``now_s`` and re-anchored at ego -> ``[K, T, 3]``, or None when this step
+        runs the network: interval 1, nothing kept, or the kept ones ``interval_steps`` steps old or from the
+        future."""
+        kept = self.samples
+        if self.interval_steps == 1 or kept is None:
+            return None
+        dt_s = float(self.times_s[1] - self.times_s[0])
+        age_s = now_s - float(kept.time_s[0])
+        if not 0.0 < age_s < (self.interval_steps - 0.5) * dt_s:
+            return None
+        return reanchored_samples(kept, now_s, self.times_s[1:])

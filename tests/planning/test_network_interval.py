@@ -49,7 +49,7 @@ def test_the_network_runs_every_nth_step_and_the_steps_between_drive_its_samples
     scene = lead_vehicle_scene(ego_speed=8.0, lead_gap_m=60.0, lead_speed=8.0)
     first = core.plan(scene)
     assert sampler.calls == 1 and first.candidates is not None and {"encode", "sample"} <= set(first.timings_ms)
-    kept = core.samples
+    kept = core.reuse.samples
     assert kept is not None and kept.poses.shape == (2, 41, 3)  # the decoded samples, ego's pose first
     for lateral_m in (0.0, 0.5):  # 0.1 s and 0.2 s later: no network call, the first samples re-timed
         scene = one_step_later(scene, distance_m=0.8, lateral_m=lateral_m)
@@ -73,12 +73,12 @@ def test_interval_one_keeps_nothing_and_reset_forgets_the_samples() -> None:
     every = interval_core(1, sampler)
     every.plan(scene)
     every.plan(one_step_later(scene, 0.8))
-    assert sampler.calls == 2 and every.samples is None
+    assert sampler.calls == 2 and every.reuse.samples is None
     core = interval_core(4, CountingSampler([8.0]))
     core.plan(scene)
-    assert core.samples is not None
+    assert core.reuse.samples is not None
     core.reset()
-    assert core.samples is None
+    assert core.reuse.samples is None
     core.plan(one_step_later(scene, 0.8))  # a new run: the network runs
     assert core.sampler.calls == 2  # type: ignore[attr-defined]
 
