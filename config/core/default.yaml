@@ -12,8 +12,8 @@ require_map: true                     # no lane within map_check_radius_m of ego
 require_route: true                   # no route lane in the map view -> brake plan
 map_check_radius_m: 50.0              # [m]
 keep_previous_plan: false             # offer the last returned plan, re-timed to now, as candidate 0 (scored modes)
-network_interval_steps: 1             # [steps] run the network every this many steps; in between, its last samples
-                                      # re-timed to now stand in for new ones (features, encode, sample skipped)
+network_interval_steps: 1             # [steps] run the network every this many steps; in between, its last samples,
+                                      # re-timed and re-anchored at ego, stand in for new ones (planning/sample_reuse.py)
 brake_candidate: false                # also score the fallback brake plan, as the last candidate (scored modes)
 idm_candidates:                       # PDM-Closed's IDM proposals scored beside the samples (planning/idm_candidates.py)
   enabled: true                       # append them after the sampled candidates and the route copies
