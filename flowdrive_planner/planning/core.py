@@ -252,7 +252,7 @@ class FlowDriveCore:
                 )
         now = float(scene.ego.time_s[-1])
         if (reused := self.reuse.reused(now)) is None:
-            local = self._network_samples(scene, generator, progress, timer)  # [K, T, 3] ego frame
+            local = self._network_samples(scene, now, generator, progress, timer)  # [K, T, 3] ego frame
         else:
             with timer("sample"):
                 local = torch.from_numpy(reused)
@@ -281,10 +281,10 @@ class FlowDriveCore:
             return self._select(scene, candidates, outcome, progress)
 
     def _network_samples(
-        self, scene: Scene, generator: Optional[torch.Generator], progress: _Progress, timer: StageTimer
+        self, scene: Scene, now: float, generator: Optional[torch.Generator], progress: _Progress, timer: StageTimer
     ) -> torch.Tensor:
-        """Steps 1-3: features, encode, sample, decode -> ``[K, T, 3]`` ego-frame samples, float64 (kept, as global
-        poses with absolute times, for the next steps when ``network_interval_steps > 1``)."""
+        """Steps 1-3 at scene time ``now`` [s]: features, encode, sample, decode -> ``[K, T, 3]`` ego-frame samples,
+        float64 (kept as global poses for the next steps when ``network_interval_steps > 1``)."""
         with timer("features"):
             features = self.feature_builder(scene).to(self.device)
         with torch.inference_mode():
@@ -306,7 +306,7 @@ class FlowDriveCore:
                 raise _PlanningError(
                     f"non-finite candidates from the sampler ({int((~torch.isfinite(local)).sum())} values)"
                 )
-            self.reuse.keep(float(scene.ego.time_s[-1]), np.asarray(scene.ego.pose), local.numpy())
+            self.reuse.keep(now, np.asarray(scene.ego.pose), local.numpy())
         return local
 
     def _postprocessed(self, local: torch.Tensor, scene: Scene, progress: _Progress) -> np.ndarray:
